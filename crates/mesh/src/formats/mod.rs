@@ -1,0 +1,174 @@
+//! One parser per format, each from bytes to a [`RawMesh`] triangle soup.
+//!
+//! Shared rules: a declared count above the [`LoadOptions`] limits, or larger
+//! than the remaining input could possibly hold, is refused before anything is
+//! allocated for it; every index is range-checked; errors carry the line (text)
+//! or byte offset (binary) where parsing stopped.
+
+use std::path::Path;
+
+use crate::{Format, LoadOptions, MeshError, RawMesh};
+
+pub mod gltf;
+pub mod obj;
+pub mod off;
+pub mod ply;
+pub mod stl;
+
+/// Parses `bytes` as `format`. `folder` is where a `.gltf` may read external
+/// buffers from (`None`: external buffers are refused).
+pub fn parse(
+    format: Format,
+    bytes: &[u8],
+    folder: Option<&Path>,
+    opts: &LoadOptions,
+) -> Result<RawMesh, MeshError> {
+    // The third-party parsers (tobj, gltf) are fuzzed through this entry
+    // point, but a panic in them must still not take a server down: it is
+    // turned into a malformed-file error.
+    let parsed = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| match format {
+        Format::Obj => obj::parse(bytes, opts),
+        Format::Gltf | Format::Glb => gltf::parse(format, bytes, folder, opts),
+        Format::Off => off::parse(bytes, opts),
+        Format::Ply => ply::parse(bytes, opts),
+        Format::Stl => stl::parse(bytes, opts),
+    }));
+    let raw = parsed.unwrap_or_else(|_| {
+        Err(MeshError::malformed(
+            format,
+            crate::Location::Byte(0),
+            "the parser rejected this input (internal error)",
+        ))
+    })?;
+    check_limits(&raw, opts)?;
+    Ok(raw)
+}
+
+/// Refuses a declared vertex count before allocating for it: above the limit,
+/// or more than `available` records of at least one byte could hold.
+pub(crate) fn check_vertex_count(count: u64, opts: &LoadOptions) -> Result<usize, MeshError> {
+    if count > opts.max_vertices as u64 {
+        return Err(MeshError::TooManyVertices {
+            count,
+            limit: opts.max_vertices,
+        });
+    }
+    Ok(count as usize)
+}
+
+pub(crate) fn check_face_count(count: u64, opts: &LoadOptions) -> Result<usize, MeshError> {
+    if count > opts.max_faces as u64 {
+        return Err(MeshError::TooManyFaces {
+            count,
+            limit: opts.max_faces,
+        });
+    }
+    Ok(count as usize)
+}
+
+fn check_limits(raw: &RawMesh, opts: &LoadOptions) -> Result<(), MeshError> {
+    check_vertex_count(raw.vertices.len() as u64, opts)?;
+    check_face_count(raw.faces.len() as u64, opts)?;
+    Ok(())
+}
+
+/// Capacity to reserve for `declared` records when at least `min_record`
+/// bytes of the `remaining` input are needed per record: never more than the
+/// input could hold, so a lying header cannot make us allocate.
+pub(crate) fn bounded_capacity(declared: usize, remaining: usize, min_record: usize) -> usize {
+    declared.min(remaining / min_record.max(1))
+}
+
+/// Splits text into lines with 1-based numbers, comments (`#`…) removed.
+pub(crate) struct Lines<'a> {
+    rest: &'a [u8],
+    line: usize,
+}
+
+impl<'a> Lines<'a> {
+    pub(crate) fn new(bytes: &'a [u8]) -> Self {
+        Lines {
+            rest: bytes,
+            line: 0,
+        }
+    }
+
+    /// The 1-based number of the line returned last.
+    pub(crate) fn line(&self) -> usize {
+        self.line
+    }
+
+    /// Bytes not yet consumed.
+    pub(crate) fn remaining(&self) -> usize {
+        self.rest.len()
+    }
+
+    /// The next line that holds anything but whitespace and comments, split
+    /// into whitespace-separated tokens.
+    pub(crate) fn next_tokens(&mut self) -> Option<Vec<&'a [u8]>> {
+        while !self.rest.is_empty() {
+            let end = self
+                .rest
+                .iter()
+                .position(|&c| c == b'\n')
+                .unwrap_or(self.rest.len());
+            let mut line = &self.rest[..end];
+            self.rest = &self.rest[(end + 1).min(self.rest.len())..];
+            self.line += 1;
+            if let Some(hash) = line.iter().position(|&c| c == b'#') {
+                line = &line[..hash];
+            }
+            let tokens: Vec<&[u8]> = line
+                .split(|c| c.is_ascii_whitespace())
+                .filter(|t| !t.is_empty())
+                .collect();
+            if !tokens.is_empty() {
+                return Some(tokens);
+            }
+        }
+        None
+    }
+}
+
+pub(crate) fn parse_f64(token: &[u8]) -> Option<f64> {
+    std::str::from_utf8(token).ok()?.parse().ok()
+}
+
+/// Parses a single-precision number and widens it, for formats whose
+/// coordinates are f32 by definition.
+pub(crate) fn parse_f32(token: &[u8]) -> Option<f64> {
+    std::str::from_utf8(token)
+        .ok()?
+        .parse::<f32>()
+        .ok()
+        .map(f64::from)
+}
+
+pub(crate) fn parse_u64(token: &[u8]) -> Option<u64> {
+    std::str::from_utf8(token).ok()?.parse().ok()
+}
+
+pub(crate) fn parse_i64(token: &[u8]) -> Option<i64> {
+    std::str::from_utf8(token).ok()?.parse().ok()
+}
+
+/// Checks a 0-based index read from a file against the vertex count.
+pub(crate) fn check_index(index: i64, vertex_count: usize, face: usize) -> Result<u32, MeshError> {
+    if index < 0 || index as u64 >= vertex_count as u64 {
+        return Err(MeshError::IndexOutOfRange {
+            face,
+            index,
+            vertex_count,
+        });
+    }
+    Ok(index as u32)
+}
+
+pub(crate) fn show(token: &[u8]) -> String {
+    let s = String::from_utf8_lossy(&token[..token.len().min(40)]).into_owned();
+    if token.len() > 40 {
+        format!("{s}…")
+    } else {
+        s
+    }
+}

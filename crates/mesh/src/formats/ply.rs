@@ -1,0 +1,475 @@
+//! PLY (Stanford polygon format): ascii, binary little endian and binary big
+//! endian; vertex coordinates of any scalar type (float, double, or integers);
+//! faces from a `vertex_indices` or `vertex_index` list with any integer count
+//! and index types; other elements and properties are skipped.
+
+use super::{check_face_count, check_index, check_vertex_count, show};
+use crate::{Format, LoadOptions, Location, MeshError, RawMesh};
+
+const F: Format = Format::Ply;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Scalar {
+    I8,
+    U8,
+    I16,
+    U16,
+    I32,
+    U32,
+    F32,
+    F64,
+}
+
+impl Scalar {
+    fn parse(name: &[u8]) -> Option<Scalar> {
+        Some(match name {
+            b"char" | b"int8" => Scalar::I8,
+            b"uchar" | b"uint8" => Scalar::U8,
+            b"short" | b"int16" => Scalar::I16,
+            b"ushort" | b"uint16" => Scalar::U16,
+            b"int" | b"int32" => Scalar::I32,
+            b"uint" | b"uint32" => Scalar::U32,
+            b"float" | b"float32" => Scalar::F32,
+            b"double" | b"float64" => Scalar::F64,
+            _ => return None,
+        })
+    }
+
+    fn size(self) -> usize {
+        match self {
+            Scalar::I8 | Scalar::U8 => 1,
+            Scalar::I16 | Scalar::U16 => 2,
+            Scalar::I32 | Scalar::U32 | Scalar::F32 => 4,
+            Scalar::F64 => 8,
+        }
+    }
+
+    fn is_integer(self) -> bool {
+        !matches!(self, Scalar::F32 | Scalar::F64)
+    }
+}
+
+#[derive(Debug, Clone)]
+enum Property {
+    Scalar {
+        ty: Scalar,
+        name: Vec<u8>,
+    },
+    List {
+        count: Scalar,
+        item: Scalar,
+        name: Vec<u8>,
+    },
+}
+
+impl Property {
+    fn name(&self) -> &[u8] {
+        match self {
+            Property::Scalar { name, .. } | Property::List { name, .. } => name,
+        }
+    }
+    /// Fewest bytes one value of this property takes in a binary file.
+    fn min_binary_size(&self) -> usize {
+        match self {
+            Property::Scalar { ty, .. } => ty.size(),
+            Property::List { count, .. } => count.size(),
+        }
+    }
+}
+
+#[derive(Debug, Clone)]
+struct Element {
+    name: Vec<u8>,
+    count: u64,
+    props: Vec<Property>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Encoding {
+    Ascii,
+    Little,
+    Big,
+}
+
+struct Header {
+    encoding: Encoding,
+    elements: Vec<Element>,
+    /// Offset of the first body byte.
+    body: usize,
+}
+
+fn parse_header(bytes: &[u8]) -> Result<Header, MeshError> {
+    if !bytes.starts_with(b"ply") {
+        return Err(MeshError::malformed(
+            F,
+            Location::Line(1),
+            "the first line must be `ply`",
+        ));
+    }
+    let mut pos = 0usize;
+    let mut line_no = 0usize;
+    let mut encoding = None;
+    let mut elements: Vec<Element> = Vec::new();
+    loop {
+        let Some(len) = bytes[pos..].iter().position(|&c| c == b'\n') else {
+            return Err(MeshError::truncated(
+                F,
+                Location::Line(line_no + 1),
+                "the header has no `end_header` line",
+            ));
+        };
+        let line = &bytes[pos..pos + len];
+        pos += len + 1;
+        line_no += 1;
+        let line = line.strip_suffix(b"\r").unwrap_or(line);
+        let t: Vec<&[u8]> = line
+            .split(|c| c.is_ascii_whitespace())
+            .filter(|t| !t.is_empty())
+            .collect();
+        let err = |msg: String| MeshError::malformed(F, Location::Line(line_no), msg);
+        if line_no == 1 {
+            if t.first() != Some(&&b"ply"[..]) {
+                return Err(err("the first line must be `ply`".into()));
+            }
+            continue;
+        }
+        match t.first().copied() {
+            None | Some(b"comment") | Some(b"obj_info") => {}
+            Some(b"format") => {
+                encoding = Some(match t.get(1).copied() {
+                    Some(b"ascii") => Encoding::Ascii,
+                    Some(b"binary_little_endian") => Encoding::Little,
+                    Some(b"binary_big_endian") => Encoding::Big,
+                    other => {
+                        return Err(err(format!(
+                            "unknown format {:?}",
+                            show(other.unwrap_or(b""))
+                        )))
+                    }
+                });
+            }
+            Some(b"element") => {
+                if t.len() < 3 {
+                    return Err(err("`element` needs a name and a count".into()));
+                }
+                let count = super::parse_u64(t[2]).ok_or_else(|| {
+                    err(format!("element count {:?} is not an integer", show(t[2])))
+                })?;
+                elements.push(Element {
+                    name: t[1].to_vec(),
+                    count,
+                    props: Vec::new(),
+                });
+            }
+            Some(b"property") => {
+                let el = elements
+                    .last_mut()
+                    .ok_or_else(|| err("`property` before any `element`".into()))?;
+                let ty = |name: &[u8]| {
+                    Scalar::parse(name).ok_or_else(|| err(format!("unknown type {:?}", show(name))))
+                };
+                let prop = if t.get(1) == Some(&&b"list"[..]) {
+                    if t.len() < 5 {
+                        return Err(err("`property list` needs two types and a name".into()));
+                    }
+                    let count = ty(t[2])?;
+                    if !count.is_integer() {
+                        return Err(err("a list count must have an integer type".into()));
+                    }
+                    Property::List {
+                        count,
+                        item: ty(t[3])?,
+                        name: t[4].to_vec(),
+                    }
+                } else {
+                    if t.len() < 3 {
+                        return Err(err("`property` needs a type and a name".into()));
+                    }
+                    Property::Scalar {
+                        ty: ty(t[1])?,
+                        name: t[2].to_vec(),
+                    }
+                };
+                el.props.push(prop);
+            }
+            Some(b"end_header") => break,
+            Some(other) => return Err(err(format!("unknown header line {:?}", show(other)))),
+        }
+    }
+    let encoding = encoding.ok_or_else(|| {
+        MeshError::malformed(
+            F,
+            Location::Line(line_no),
+            "the header has no `format` line",
+        )
+    })?;
+    Ok(Header {
+        encoding,
+        elements,
+        body: pos,
+    })
+}
+
+/// Reads scalar values from the body, whatever the encoding.
+struct Body<'a> {
+    bytes: &'a [u8],
+    pos: usize,
+    line: usize,
+    encoding: Encoding,
+}
+
+impl Body<'_> {
+    fn at(&self) -> Location {
+        match self.encoding {
+            Encoding::Ascii => Location::Line(self.line),
+            _ => Location::Byte(self.pos as u64),
+        }
+    }
+
+    fn remaining(&self) -> usize {
+        self.bytes.len() - self.pos
+    }
+
+    fn read(&mut self, ty: Scalar) -> Result<f64, MeshError> {
+        match self.encoding {
+            Encoding::Ascii => self.read_ascii(ty),
+            _ => self.read_binary(ty),
+        }
+    }
+
+    fn read_binary(&mut self, ty: Scalar) -> Result<f64, MeshError> {
+        let n = ty.size();
+        if self.remaining() < n {
+            return Err(MeshError::truncated(
+                F,
+                self.at(),
+                "the body ends inside a value",
+            ));
+        }
+        let mut b = [0u8; 8];
+        b[..n].copy_from_slice(&self.bytes[self.pos..self.pos + n]);
+        if self.encoding == Encoding::Big {
+            b[..n].reverse();
+        }
+        self.pos += n;
+        Ok(match ty {
+            Scalar::I8 => b[0] as i8 as f64,
+            Scalar::U8 => b[0] as f64,
+            Scalar::I16 => i16::from_le_bytes([b[0], b[1]]) as f64,
+            Scalar::U16 => u16::from_le_bytes([b[0], b[1]]) as f64,
+            Scalar::I32 => i32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64,
+            Scalar::U32 => u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64,
+            Scalar::F32 => f32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64,
+            Scalar::F64 => f64::from_le_bytes(b),
+        })
+    }
+
+    fn read_ascii(&mut self, ty: Scalar) -> Result<f64, MeshError> {
+        while self.pos < self.bytes.len() && self.bytes[self.pos].is_ascii_whitespace() {
+            if self.bytes[self.pos] == b'\n' {
+                self.line += 1;
+            }
+            self.pos += 1;
+        }
+        let start = self.pos;
+        while self.pos < self.bytes.len() && !self.bytes[self.pos].is_ascii_whitespace() {
+            self.pos += 1;
+        }
+        let token = &self.bytes[start..self.pos];
+        if token.is_empty() {
+            return Err(MeshError::truncated(F, self.at(), "the body ends early"));
+        }
+        // A `float` property is single precision: read it as f32, as a
+        // binary file would store it.
+        let parsed = if ty == Scalar::F32 {
+            super::parse_f32(token)
+        } else {
+            super::parse_f64(token)
+        };
+        let value = parsed.ok_or_else(|| {
+            MeshError::malformed(F, self.at(), format!("{:?} is not a number", show(token)))
+        })?;
+        if ty.is_integer() && value.fract() != 0.0 {
+            return Err(MeshError::malformed(
+                F,
+                self.at(),
+                format!("{:?} is not an integer", show(token)),
+            ));
+        }
+        Ok(value)
+    }
+
+    /// Reads a list's length, refusing one the remaining input cannot hold.
+    fn read_list_len(&mut self, count: Scalar, item: Scalar) -> Result<usize, MeshError> {
+        let n = self.read(count)?;
+        if n < 0.0 {
+            return Err(MeshError::malformed(F, self.at(), "negative list length"));
+        }
+        // An ascii value takes at least one digit and a separator (the last
+        // may end the file); a binary one its size.
+        let need = match self.encoding {
+            Encoding::Ascii => 2.0 * n - 1.0,
+            _ => n * item.size() as f64,
+        };
+        if need > self.remaining() as f64 {
+            return Err(MeshError::truncated(
+                F,
+                self.at(),
+                format!("a list of {n} values does not fit in the rest of the file"),
+            ));
+        }
+        Ok(n as usize)
+    }
+}
+
+pub fn parse(bytes: &[u8], opts: &LoadOptions) -> Result<RawMesh, MeshError> {
+    let header = parse_header(bytes)?;
+    let mut body = Body {
+        bytes,
+        pos: header.body,
+        line: bytes[..header.body].iter().filter(|&&c| c == b'\n').count() + 1,
+        encoding: header.encoding,
+    };
+    let nv = header
+        .elements
+        .iter()
+        .find(|e| e.name == b"vertex")
+        .map_or(0, |e| e.count);
+    let nv = check_vertex_count(nv, opts)?;
+    let mut raw = RawMesh::default();
+    let mut corners: Vec<u32> = Vec::new();
+    for el in &header.elements {
+        // Refuse a count the rest of the file cannot hold before allocating.
+        let min_record = match header.encoding {
+            Encoding::Ascii => 2 * el.props.len().max(1),
+            _ => el
+                .props
+                .iter()
+                .map(Property::min_binary_size)
+                .sum::<usize>()
+                .max(1),
+        };
+        if el.count.saturating_mul(min_record as u64) > body.remaining() as u64 {
+            return Err(MeshError::truncated(
+                F,
+                body.at(),
+                format!(
+                    "element {:?} declares {} records, more than the rest of the file holds",
+                    show(&el.name),
+                    el.count
+                ),
+            ));
+        }
+        if el.name == b"vertex" {
+            let xyz =
+                ["x", "y", "z"].map(|c| el.props.iter().position(|p| p.name() == c.as_bytes()));
+            let [Some(ix), Some(iy), Some(iz)] = xyz else {
+                return Err(MeshError::malformed(
+                    F,
+                    Location::Line(1),
+                    "the vertex element has no x, y and z properties",
+                ));
+            };
+            raw.vertices.reserve_exact(nv);
+            for _ in 0..nv {
+                let mut p = [0.0; 3];
+                for (k, prop) in el.props.iter().enumerate() {
+                    match prop {
+                        Property::Scalar { ty, .. } => {
+                            let v = body.read(*ty)?;
+                            if k == ix {
+                                p[0] = v;
+                            } else if k == iy {
+                                p[1] = v;
+                            } else if k == iz {
+                                p[2] = v;
+                            }
+                        }
+                        Property::List { count, item, .. } => skip_list(&mut body, *count, *item)?,
+                    }
+                }
+                raw.vertices.push(p);
+            }
+        } else if el.name == b"face" {
+            let Some(list) = el
+                .props
+                .iter()
+                .position(|p| p.name() == b"vertex_indices" || p.name() == b"vertex_index")
+            else {
+                return Err(MeshError::malformed(
+                    F,
+                    Location::Line(1),
+                    "the face element has no vertex_indices list",
+                ));
+            };
+            check_face_count(el.count, opts)?;
+            for face in 0..el.count as usize {
+                for (k, prop) in el.props.iter().enumerate() {
+                    match prop {
+                        Property::List { count, item, .. } if k == list => {
+                            if !item.is_integer() {
+                                return Err(MeshError::malformed(
+                                    F,
+                                    Location::Line(1),
+                                    "vertex indices must have an integer type",
+                                ));
+                            }
+                            let n = body.read_list_len(*count, *item)?;
+                            corners.clear();
+                            for _ in 0..n {
+                                let idx = body.read(*item)?;
+                                corners.push(check_index(idx as i64, nv, face)?);
+                            }
+                            raw.push_polygon(&corners);
+                            check_face_count(raw.faces.len() as u64, opts)?;
+                        }
+                        Property::List { count, item, .. } => skip_list(&mut body, *count, *item)?,
+                        Property::Scalar { ty, .. } => {
+                            body.read(*ty)?;
+                        }
+                    }
+                }
+            }
+        } else {
+            for _ in 0..el.count {
+                for prop in &el.props {
+                    match prop {
+                        Property::Scalar { ty, .. } => {
+                            body.read(*ty)?;
+                        }
+                        Property::List { count, item, .. } => skip_list(&mut body, *count, *item)?,
+                    }
+                }
+            }
+        }
+    }
+    Ok(raw)
+}
+
+fn skip_list(body: &mut Body<'_>, count: Scalar, item: Scalar) -> Result<(), MeshError> {
+    let n = body.read_list_len(count, item)?;
+    for _ in 0..n {
+        body.read(item)?;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ascii_with_extra_elements_and_properties() {
+        let text = b"ply\r\nformat ascii 1.0\r\ncomment made by hand\r\nelement vertex 4\r\nproperty float x\r\nproperty float y\r\nproperty float z\r\nproperty uchar red\r\nelement face 1\r\nproperty uchar flags\r\nproperty list uchar int vertex_index\r\nelement edge 1\r\nproperty int a\r\nproperty int b\r\nend_header\r\n0 0 0 1\r\n1 0 0 2\r\n1 1 0 3\r\n0 1 0 4\r\n7 4 0 1 2 3\r\n0 1\r\n";
+        let raw = parse(text, &LoadOptions::default()).unwrap();
+        assert_eq!(raw.vertices[2], [1.0, 1.0, 0.0]);
+        assert_eq!(raw.faces, vec![[0, 1, 2], [0, 2, 3]]);
+    }
+
+    #[test]
+    fn huge_declared_count_is_refused_before_allocating() {
+        let text = b"ply\nformat binary_little_endian 1.0\nelement vertex 1000000\nproperty float x\nproperty float y\nproperty float z\nend_header\n\0\0\0\0";
+        let err = parse(text, &LoadOptions::default()).unwrap_err();
+        assert_eq!(err.code(), "truncated_file", "{err}");
+    }
+}

@@ -1,0 +1,400 @@
+//! Mesh hygiene: from the soup a parser read to a clean indexed mesh.
+//!
+//! Order matters: unreferenced vertices go first (so a stray far-away or NaN
+//! vertex nobody uses neither fails the load nor stretches the welding
+//! tolerance), then welding (STL and glTF seams duplicate every shared corner),
+//! then faces that welding made degenerate, zero-area and duplicate faces, then
+//! the vertices those faces alone used, and last the orientation.
+
+use std::collections::{HashMap, HashSet};
+
+use crate::mesh::{bounding_box, norm, sub, triangle_area};
+use crate::topology::{edge_faces, EdgeUse};
+use crate::{Mesh, MeshError, RawMesh};
+
+/// What the repair pass did; travels with every stored shape.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct RepairReport {
+    /// Polygons with more than three corners split into triangle fans.
+    pub polygons_triangulated: usize,
+    /// Faces with fewer than three corners (points, lines) and non-triangle
+    /// glTF primitives that were skipped.
+    pub faces_skipped: usize,
+    /// Vertices no face referred to, removed.
+    pub unreferenced_vertices: usize,
+    /// Vertices merged into a coincident one.
+    pub welded_vertices: usize,
+    /// The absolute welding distance used.
+    pub weld_distance: f64,
+    /// Faces with a repeated corner (before or after welding), removed.
+    pub degenerate_faces: usize,
+    /// Faces of (numerically) zero area, removed.
+    pub zero_area_faces: usize,
+    /// Faces with the same three corners as an earlier face, removed.
+    pub duplicate_faces: usize,
+    /// Faces whose winding was reversed to agree with their neighbours.
+    pub flipped_faces: usize,
+    /// Edges where two neighbours still disagree after reorientation
+    /// (non-orientable surfaces such as a Möbius strip, or non-manifold fans).
+    pub orientation_conflicts: usize,
+}
+
+impl RepairReport {
+    /// Whether the repair changed anything at all.
+    pub fn changed(&self) -> bool {
+        self.polygons_triangulated
+            + self.faces_skipped
+            + self.unreferenced_vertices
+            + self.welded_vertices
+            + self.degenerate_faces
+            + self.zero_area_faces
+            + self.duplicate_faces
+            + self.flipped_faces
+            > 0
+    }
+
+    /// A short human summary such as "welded 1204 vertices, removed 3 duplicate faces".
+    pub fn summary(&self) -> String {
+        let parts: Vec<String> = [
+            (self.polygons_triangulated, "polygons triangulated"),
+            (self.faces_skipped, "point/line faces skipped"),
+            (self.unreferenced_vertices, "unreferenced vertices removed"),
+            (self.welded_vertices, "vertices welded"),
+            (self.degenerate_faces, "degenerate faces removed"),
+            (self.zero_area_faces, "zero-area faces removed"),
+            (self.duplicate_faces, "duplicate faces removed"),
+            (self.flipped_faces, "faces reoriented"),
+        ]
+        .iter()
+        .filter(|(n, _)| *n > 0)
+        .map(|(n, what)| format!("{n} {what}"))
+        .collect();
+        if parts.is_empty() {
+            "nothing to repair".into()
+        } else {
+            parts.join(", ")
+        }
+    }
+}
+
+/// Settings of [`repair`].
+#[derive(Debug, Clone, Copy)]
+pub struct RepairOptions {
+    /// Welding distance as a fraction of the bounding-box diagonal; `0` welds
+    /// exact duplicates only, negative disables welding.
+    pub weld_tolerance: f64,
+    pub reorient: bool,
+}
+
+/// Cleans a triangle soup. Inputs: `raw.vertices` #V by 3, `raw.faces` #T by 3
+/// (indices already range-checked by the parser). Output: a [`Mesh`] whose
+/// every vertex is referenced and finite, and whose faces are non-degenerate,
+/// of non-zero area and unique, with the report of what changed.
+pub fn repair(raw: RawMesh, opts: &RepairOptions) -> Result<(Mesh, RepairReport), MeshError> {
+    let mut report = RepairReport {
+        polygons_triangulated: raw.polygons_triangulated,
+        faces_skipped: raw.faces_skipped,
+        ..Default::default()
+    };
+    if raw.faces.is_empty() {
+        return Err(MeshError::NoTriangles);
+    }
+    let input_faces = raw.faces.len();
+
+    // 1. Unreferenced vertices, then finiteness of those that remain.
+    let (mut vertices, mut faces, dropped) = compact(raw.vertices, raw.faces);
+    report.unreferenced_vertices += dropped;
+    if let Some(v) = vertices
+        .iter()
+        .position(|p| !p.iter().all(|c| c.is_finite()))
+    {
+        return Err(MeshError::NonFinite { vertex: v });
+    }
+
+    // 2. Weld coincident vertices.
+    let (lo, hi) = bounding_box(&vertices).unwrap_or(([0.0; 3], [0.0; 3]));
+    let diagonal = norm(sub(hi, lo));
+    if opts.weld_tolerance >= 0.0 {
+        let dist = opts.weld_tolerance * diagonal;
+        report.weld_distance = dist;
+        let map = weld_map(&vertices, lo, dist);
+        for f in faces.iter_mut() {
+            *f = f.map(|i| map[i as usize]);
+        }
+        let before = vertices.len();
+        let (v, f, _) = compact(vertices, faces);
+        vertices = v;
+        faces = f;
+        report.welded_vertices = before - vertices.len();
+    }
+
+    // 3. Degenerate, zero-area and duplicate faces.
+    // Zero area: below (1e-12 · diagonal)² — far under any real triangle, so
+    // only numerically collinear triangles go. Merely thin triangles stay; the
+    // Laplacian clamps their cotangents.
+    let min_area = (1e-12 * diagonal).powi(2);
+    let mut seen: HashSet<[u32; 3]> = HashSet::with_capacity(faces.len());
+    let mut kept = Vec::with_capacity(faces.len());
+    for f in faces {
+        if f[0] == f[1] || f[1] == f[2] || f[0] == f[2] {
+            report.degenerate_faces += 1;
+            continue;
+        }
+        let area = triangle_area(
+            vertices[f[0] as usize],
+            vertices[f[1] as usize],
+            vertices[f[2] as usize],
+        );
+        if area.is_nan() || area <= min_area {
+            report.zero_area_faces += 1;
+            continue;
+        }
+        let mut key = f;
+        key.sort_unstable();
+        if !seen.insert(key) {
+            report.duplicate_faces += 1;
+            continue;
+        }
+        kept.push(f);
+    }
+    if kept.is_empty() {
+        return Err(MeshError::AllDegenerate { faces: input_faces });
+    }
+    let (vertices, mut faces, orphaned) = compact(vertices, kept);
+    report.unreferenced_vertices += orphaned;
+
+    // 4. Consistent orientation.
+    if opts.reorient {
+        let (flipped, conflicts) = reorient(&mut faces);
+        report.flipped_faces = flipped;
+        report.orientation_conflicts = conflicts;
+    }
+    Ok((Mesh { vertices, faces }, report))
+}
+
+/// Drops vertices no face uses and renumbers the rest in their old order.
+/// Returns the new vertices, the renumbered faces and how many were dropped.
+fn compact(vertices: Vec<[f64; 3]>, faces: Vec<[u32; 3]>) -> (Vec<[f64; 3]>, Vec<[u32; 3]>, usize) {
+    const UNUSED: u32 = u32::MAX;
+    let mut new_index = vec![UNUSED; vertices.len()];
+    for f in &faces {
+        for &i in f {
+            new_index[i as usize] = 0;
+        }
+    }
+    let mut kept = Vec::with_capacity(vertices.len());
+    for (i, v) in vertices.iter().enumerate() {
+        if new_index[i] != UNUSED {
+            new_index[i] = kept.len() as u32;
+            kept.push(*v);
+        }
+    }
+    let dropped = vertices.len() - kept.len();
+    let faces = faces
+        .into_iter()
+        .map(|f| f.map(|i| new_index[i as usize]))
+        .collect();
+    (kept, faces, dropped)
+}
+
+/// For each vertex, the index of the vertex it is welded to: the first vertex
+/// (in file order) within `dist` of it. A hash grid of cell size `dist` keeps
+/// this O(#V): a neighbour can only lie in the 27 surrounding cells.
+fn weld_map(vertices: &[[f64; 3]], lo: [f64; 3], dist: f64) -> Vec<u32> {
+    let mut map = Vec::with_capacity(vertices.len());
+    if dist <= 0.0 || !dist.is_finite() {
+        let mut exact: HashMap<[u64; 3], u32> = HashMap::with_capacity(vertices.len());
+        for (i, v) in vertices.iter().enumerate() {
+            // +0.0 and -0.0 are the same point.
+            let key = v.map(|c| (c + 0.0).to_bits());
+            map.push(*exact.entry(key).or_insert(i as u32));
+        }
+        return map;
+    }
+    let cell =
+        |v: &[f64; 3]| -> [i64; 3] { [0, 1, 2].map(|k| ((v[k] - lo[k]) / dist).floor() as i64) };
+    let mut grid: HashMap<[i64; 3], Vec<u32>> = HashMap::new();
+    let d2 = dist * dist;
+    for (i, v) in vertices.iter().enumerate() {
+        let c = cell(v);
+        let mut target = None;
+        'search: for dx in -1..=1 {
+            for dy in -1..=1 {
+                for dz in -1..=1 {
+                    let key = [c[0] + dx, c[1] + dy, c[2] + dz];
+                    if let Some(reps) = grid.get(&key) {
+                        for &r in reps {
+                            let d = sub(vertices[r as usize], *v);
+                            if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] <= d2 {
+                                target = Some(r);
+                                break 'search;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        match target {
+            Some(r) => map.push(r),
+            None => {
+                grid.entry(c).or_default().push(i as u32);
+                map.push(i as u32);
+            }
+        }
+    }
+    map
+}
+
+/// Makes neighbouring faces agree on orientation: two faces sharing a
+/// manifold edge must traverse it in opposite directions. A breadth-first walk
+/// per component flips faces to agree with the first face reached; then, if
+/// more than half of a component was flipped, the whole component is flipped
+/// back, so the file's majority orientation wins. Returns (faces flipped,
+/// edges still in conflict).
+fn reorient(faces: &mut [[u32; 3]]) -> (usize, usize) {
+    let edges = edge_faces(faces);
+    // Adjacency across manifold edges: (neighbour, whether the two faces use
+    // the edge in the same direction, i.e. disagree).
+    let mut adj: Vec<Vec<(u32, bool)>> = vec![Vec::new(); faces.len()];
+    for e in &edges {
+        if let EdgeUse::Manifold {
+            a,
+            a_forward,
+            b,
+            b_forward,
+        } = *e
+        {
+            let disagree = a_forward == b_forward;
+            adj[a as usize].push((b, disagree));
+            adj[b as usize].push((a, disagree));
+        }
+    }
+    let mut flip: Vec<Option<bool>> = vec![None; faces.len()];
+    let mut flipped_total = 0;
+    let mut conflicts = 0;
+    let mut queue = std::collections::VecDeque::new();
+    for start in 0..faces.len() {
+        if flip[start].is_some() {
+            continue;
+        }
+        flip[start] = Some(false);
+        queue.push_back(start);
+        let mut component = vec![start];
+        while let Some(f) = queue.pop_front() {
+            let ff = flip[f] == Some(true);
+            for &(g, disagree) in &adj[f] {
+                let want = ff ^ disagree;
+                match flip[g as usize] {
+                    None => {
+                        flip[g as usize] = Some(want);
+                        queue.push_back(g as usize);
+                        component.push(g as usize);
+                    }
+                    Some(have) if have != want => conflicts += 1,
+                    Some(_) => {}
+                }
+            }
+        }
+        let flipped = component.iter().filter(|&&f| flip[f] == Some(true)).count();
+        let invert = 2 * flipped > component.len();
+        for &f in &component {
+            let do_flip = (flip[f] == Some(true)) != invert;
+            if do_flip {
+                faces[f].swap(1, 2);
+                flipped_total += 1;
+            }
+        }
+    }
+    // Each conflicting edge was seen from both sides.
+    (flipped_total, conflicts / 2)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn opts() -> RepairOptions {
+        RepairOptions {
+            weld_tolerance: 1e-7,
+            reorient: true,
+        }
+    }
+
+    fn soup(vertices: Vec<[f64; 3]>, faces: Vec<[u32; 3]>) -> RawMesh {
+        RawMesh {
+            polygons: faces.len(),
+            vertices,
+            faces,
+            ..RawMesh::default()
+        }
+    }
+
+    #[test]
+    fn welds_stl_style_soup_of_a_square() {
+        // Two triangles with their own corners, as STL stores them.
+        let v = vec![
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [1.0, 1.0, 0.0],
+            [0.0, 0.0, 0.0],
+            [1.0, 1.0, 0.0],
+            [0.0, 1.0, 1e-9], // within 1e-7 of the diagonal: welded
+        ];
+        let (mesh, report) = repair(soup(v, vec![[0, 1, 2], [3, 4, 5]]), &opts()).unwrap();
+        assert_eq!(mesh.vertices.len(), 4);
+        assert_eq!(report.welded_vertices, 2);
+        assert_eq!(mesh.faces, vec![[0, 1, 2], [0, 2, 3]]);
+    }
+
+    #[test]
+    fn removes_degenerate_zero_area_duplicate_and_unreferenced() {
+        let v = vec![
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [2.0, 0.0, 0.0],      // collinear with 0 and 1
+            [f64::NAN, 0.0, 0.0], // unreferenced: harmless
+            [0.0, 0.0, 1.0],
+        ];
+        let f = vec![[0, 1, 2], [0, 1, 1], [0, 1, 3], [2, 1, 0], [0, 1, 5]];
+        let (mesh, report) = repair(soup(v, f), &opts()).unwrap();
+        assert_eq!(report.degenerate_faces, 1);
+        assert_eq!(report.zero_area_faces, 1);
+        assert_eq!(report.duplicate_faces, 1);
+        // the NaN vertex, then vertex 3 used only by the zero-area face
+        assert_eq!(report.unreferenced_vertices, 2);
+        assert_eq!(mesh.vertices.len(), 4);
+        assert_eq!(mesh.faces.len(), 2);
+    }
+
+    #[test]
+    fn referenced_nan_and_all_degenerate_are_errors() {
+        let v = vec![[0.0, 0.0, 0.0], [1.0, f64::INFINITY, 0.0], [0.0, 1.0, 0.0]];
+        let err = repair(soup(v, vec![[0, 1, 2]]), &opts()).unwrap_err();
+        assert_eq!(err, MeshError::NonFinite { vertex: 1 });
+        let v = vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [2.0, 0.0, 0.0]];
+        let err = repair(soup(v, vec![[0, 1, 2], [0, 0, 1]]), &opts()).unwrap_err();
+        assert_eq!(err, MeshError::AllDegenerate { faces: 2 });
+        assert_eq!(
+            repair(soup(vec![], vec![]), &opts()).unwrap_err(),
+            MeshError::NoTriangles
+        );
+    }
+
+    #[test]
+    fn reorients_the_minority() {
+        // A strip of three triangles, the middle one wound the wrong way.
+        let v = vec![
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [1.0, 1.0, 0.0],
+            [2.0, 0.0, 0.0],
+        ];
+        let f = vec![[0, 1, 2], [1, 2, 3], [1, 4, 3]];
+        let (mesh, report) = repair(soup(v, f), &opts()).unwrap();
+        assert_eq!(report.flipped_faces, 1);
+        assert_eq!(report.orientation_conflicts, 0);
+        assert_eq!(mesh.faces[1], [1, 3, 2]);
+    }
+}

@@ -1,0 +1,184 @@
+//! Meshes generated from formulas, for tests, benchmarks and examples (the
+//! real model libraries are research-only and never part of the repository).
+
+use crate::Mesh;
+
+/// Icosphere of `radius`: an icosahedron subdivided `subdivisions` times, every
+/// vertex pushed onto the sphere. #V = 10·4^s + 2 (s = 5: 10242 vertices).
+pub fn icosphere(radius: f64, subdivisions: u32) -> Mesh {
+    let t = (1.0 + 5f64.sqrt()) / 2.0;
+    let mut vertices: Vec<[f64; 3]> = vec![
+        [-1.0, t, 0.0],
+        [1.0, t, 0.0],
+        [-1.0, -t, 0.0],
+        [1.0, -t, 0.0],
+        [0.0, -1.0, t],
+        [0.0, 1.0, t],
+        [0.0, -1.0, -t],
+        [0.0, 1.0, -t],
+        [t, 0.0, -1.0],
+        [t, 0.0, 1.0],
+        [-t, 0.0, -1.0],
+        [-t, 0.0, 1.0],
+    ];
+    let mut faces: Vec<[u32; 3]> = vec![
+        [0, 11, 5],
+        [0, 5, 1],
+        [0, 1, 7],
+        [0, 7, 10],
+        [0, 10, 11],
+        [1, 5, 9],
+        [5, 11, 4],
+        [11, 10, 2],
+        [10, 7, 6],
+        [7, 1, 8],
+        [3, 9, 4],
+        [3, 4, 2],
+        [3, 2, 6],
+        [3, 6, 8],
+        [3, 8, 9],
+        [4, 9, 5],
+        [2, 4, 11],
+        [6, 2, 10],
+        [8, 6, 7],
+        [9, 8, 1],
+    ];
+    for _ in 0..subdivisions {
+        let mut midpoint = std::collections::HashMap::new();
+        let mut mid = |a: u32, b: u32, vertices: &mut Vec<[f64; 3]>| -> u32 {
+            *midpoint.entry((a.min(b), a.max(b))).or_insert_with(|| {
+                let (p, q) = (vertices[a as usize], vertices[b as usize]);
+                vertices.push([
+                    (p[0] + q[0]) / 2.0,
+                    (p[1] + q[1]) / 2.0,
+                    (p[2] + q[2]) / 2.0,
+                ]);
+                (vertices.len() - 1) as u32
+            })
+        };
+        let mut next = Vec::with_capacity(faces.len() * 4);
+        for &[a, b, c] in &faces {
+            let ab = mid(a, b, &mut vertices);
+            let bc = mid(b, c, &mut vertices);
+            let ca = mid(c, a, &mut vertices);
+            next.extend([[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]);
+        }
+        faces = next;
+    }
+    for v in &mut vertices {
+        let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        *v = v.map(|c| c / n * radius);
+    }
+    Mesh { vertices, faces }
+}
+
+/// Torus around the z axis: tube of radius `r` around a circle of radius `big_r`,
+/// `nu` segments around the axis and `nv` around the tube. #V = nu·nv.
+pub fn torus(big_r: f64, r: f64, nu: usize, nv: usize) -> Mesh {
+    let mut vertices = Vec::with_capacity(nu * nv);
+    for i in 0..nu {
+        let u = 2.0 * std::f64::consts::PI * i as f64 / nu as f64;
+        for j in 0..nv {
+            let v = 2.0 * std::f64::consts::PI * j as f64 / nv as f64;
+            let w = big_r + r * v.cos();
+            vertices.push([w * u.cos(), w * u.sin(), r * v.sin()]);
+        }
+    }
+    let id = |i: usize, j: usize| ((i % nu) * nv + (j % nv)) as u32;
+    let mut faces = Vec::with_capacity(2 * nu * nv);
+    for i in 0..nu {
+        for j in 0..nv {
+            faces.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
+            faces.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
+        }
+    }
+    Mesh { vertices, faces }
+}
+
+/// Flat `a` × `b` rectangle in the z = 0 plane, `nx` × `ny` cells, each split
+/// into two triangles along alternating diagonals (so the mesh has no
+/// preferred direction). #V = (nx+1)(ny+1).
+pub fn rectangle(a: f64, b: f64, nx: usize, ny: usize) -> Mesh {
+    let mut vertices = Vec::with_capacity((nx + 1) * (ny + 1));
+    for j in 0..=ny {
+        for i in 0..=nx {
+            vertices.push([a * i as f64 / nx as f64, b * j as f64 / ny as f64, 0.0]);
+        }
+    }
+    let id = |i: usize, j: usize| (j * (nx + 1) + i) as u32;
+    let mut faces = Vec::with_capacity(2 * nx * ny);
+    for j in 0..ny {
+        for i in 0..nx {
+            let (p, q, r, s) = (id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1));
+            if (i + j) % 2 == 0 {
+                faces.push([p, q, r]);
+                faces.push([p, r, s]);
+            } else {
+                faces.push([p, q, s]);
+                faces.push([q, r, s]);
+            }
+        }
+    }
+    Mesh { vertices, faces }
+}
+
+/// Applies `p ↦ R·p·scale + t` to every vertex (`rotation` row-major).
+pub fn transformed(
+    mesh: &Mesh,
+    rotation: [[f64; 3]; 3],
+    scale: f64,
+    translation: [f64; 3],
+) -> Mesh {
+    let vertices = mesh
+        .vertices
+        .iter()
+        .map(|p| {
+            let mut q = [0.0; 3];
+            for r in 0..3 {
+                q[r] = scale
+                    * (rotation[r][0] * p[0] + rotation[r][1] * p[1] + rotation[r][2] * p[2])
+                    + translation[r];
+            }
+            q
+        })
+        .collect();
+    Mesh {
+        vertices,
+        faces: mesh.faces.clone(),
+    }
+}
+
+/// Rotation by `angle` radians about the unit `axis` (Rodrigues).
+pub fn rotation(axis: [f64; 3], angle: f64) -> [[f64; 3]; 3] {
+    let n = (axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2]).sqrt();
+    let [x, y, z] = axis.map(|c| c / n);
+    let (s, c) = angle.sin_cos();
+    let t = 1.0 - c;
+    [
+        [t * x * x + c, t * x * y - s * z, t * x * z + s * y],
+        [t * x * y + s * z, t * y * y + c, t * y * z - s * x],
+        [t * x * z - s * y, t * y * z + s * x, t * z * z + c],
+    ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sizes_and_areas() {
+        let s = icosphere(1.0, 3);
+        assert_eq!(s.vertices.len(), 10 * 64 + 2);
+        let a = s.total_area();
+        assert!(
+            a < 4.0 * std::f64::consts::PI && a > 0.99 * 4.0 * std::f64::consts::PI,
+            "{a}"
+        );
+        let t = torus(2.0, 0.5, 40, 20);
+        assert_eq!(t.vertices.len(), 800);
+        assert!((t.total_area() / (4.0 * std::f64::consts::PI.powi(2)) - 1.0).abs() < 0.02);
+        let r = rectangle(2.0, 1.0, 4, 3);
+        assert_eq!(r.vertices.len(), 20);
+        assert!((r.total_area() - 2.0).abs() < 1e-12);
+    }
+}
