@@ -4,13 +4,15 @@
 //! and calls into them.
 //!
 //! ```text
-//! heatseek inspect FILE… [--json]     load meshes, print their statistics and repairs
+//! heatseek inspect FILE… [--json]                      load meshes, print their statistics and repairs
+//! heatseek bench eigen MESH… [--k 200] [--threads N]   time and verify the eigensolver
 //! ```
 
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod bench;
 mod config;
 mod inspect;
 
@@ -29,12 +31,16 @@ struct Cli {
 enum Command {
     /// Load mesh files and report format, size, topology and what repair changed.
     Inspect(inspect::Args),
+    /// Benchmarks of the numeric core.
+    #[command(subcommand)]
+    Bench(bench::Bench),
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Inspect(args) => inspect::run(&args),
+        Command::Bench(b) => bench::run(&b),
     };
     match result {
         Ok(code) => code,

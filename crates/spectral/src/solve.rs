@@ -1,0 +1,930 @@
+//! The verified eigensolver: shift-invert block Krylov–Schur on a sparse
+//! Cholesky factorization, Sylvester-inertia check with recovery, residual
+//! and orthonormality checks.
+
+use crate::dense::sym_eig;
+use crate::error::SpectralError;
+use crate::factor::{par_of, Pencil};
+use crate::inertia::count_below;
+use crate::lanczos::{block_krylov_schur, KrylovOptions};
+use crate::laplacian::LaplaceBeltrami;
+use crate::verify::check;
+use faer::prelude::ReborrowMut;
+use faer::{Mat, MatMut, MatRef};
+use std::time::Instant;
+
+/// How many eigenpairs to compute.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum EigenCount {
+    /// exactly k (the k smallest)
+    Fixed(usize),
+    /// every eigenpair that the heat kernel needs at the smallest diffusion
+    /// time: all λ with e^(−λ t_min) ≥ tol (counted exactly by inertia
+    /// before the solve), at most `k_max`. `t_min` is in the units of the
+    /// eigenvalues (the mesh's own units; for area-normalized times pass
+    /// t · A / A0).
+    Adaptive {
+        /// smallest diffusion time
+        t_min: f64,
+        /// largest dropped weight e^(−λ t_min) allowed
+        tol: f64,
+        /// upper limit on the count
+        k_max: usize,
+    },
+}
+
+/// The shift σ < 0 of the shift-invert operator (L − σM)⁻¹M.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Shift {
+    /// σ = −2π / A (A the active area): about half of Weyl's estimate of the
+    /// first nonzero eigenvalue 4π/A, so that the zero eigenvalues map to
+    /// θ = 1/|σ| only a few hundred times the wanted θ's (keeps the small
+    /// projected eigenproblem well scaled). Default.
+    Auto,
+    /// the reference's σ = −1e-8 · mean(L_ii / M_ii)
+    Reference,
+    /// a given negative value
+    Fixed(f64),
+}
+
+/// Eigensolver algorithm.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Method {
+    /// dense for tiny problems, Krylov otherwise (default)
+    #[default]
+    Auto,
+    /// shift-invert block Krylov–Schur
+    Krylov,
+    /// dense symmetric eigen-decomposition of M^{-1/2} L M^{-1/2}
+    /// (O(n³): small meshes and cross-checks only)
+    Dense,
+}
+
+/// Options of [`solve_eigen`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EigenOptions {
+    /// number of eigenpairs (default Fixed(200))
+    pub count: EigenCount,
+    /// threads (1 = single-threaded, faer `Par::Seq`)
+    pub threads: usize,
+    /// Krylov block size (0 = automatic)
+    pub block: usize,
+    /// maximum Krylov basis size (0 = automatic)
+    pub max_basis: usize,
+    /// Ritz convergence tolerance ‖S y − θ y‖ ≤ tol θ (default 1e-11).
+    /// The residual of the original pencil can be larger by up to
+    /// λ_max/λ (the inverse operator amplifies the high-frequency part of
+    /// the Ritz residual): on the Sumner elephant, k = 200, tol 1e-9 gave a
+    /// relative residual of 7.6e-8, 1e-10 gave 2.3e-9, 1e-11 gave 2.8e-10.
+    pub tol: f64,
+    /// shift strategy
+    pub shift: Shift,
+    /// algorithm
+    pub method: Method,
+    /// restarts allowed per Krylov run
+    pub max_restarts: usize,
+    /// seed of the (deterministic) start block
+    pub seed: u64,
+    /// spectrum slices (0 = automatic = 1). With S > 1 the interval [0, c]
+    /// holding the k smallest eigenvalues is cut into S parts (cuts and
+    /// exact counts from LDLᵀ inertia), each part is found by its own
+    /// shift-invert Krylov run (interior shifts factor L − σM by unpivoted
+    /// LDLᵀ) and one Rayleigh–Ritz step on the union makes the result
+    /// M-orthonormal; with threads > 1 the slices run concurrently.
+    /// Measured on 10k-vertex meshes: interior slices converge about twice
+    /// slower per wanted pair (both ends of their spectrum are wanted), so
+    /// 2–3 slices were not faster than one shift; kept as an option.
+    pub slices: usize,
+    /// extra pairs computed beyond k (0 = automatic: max(block, 8)): they
+    /// place the inertia shift in a gap and keep the k-th pair away from
+    /// the convergence frontier
+    pub guard: usize,
+    /// testing hook: discard this many converged pairs (from index 1 on)
+    /// after the first Krylov run, to exercise the inertia-driven recovery
+    #[doc(hidden)]
+    pub debug_drop_pairs: usize,
+}
+
+impl Default for EigenOptions {
+    fn default() -> Self {
+        Self {
+            count: EigenCount::Fixed(200),
+            threads: 1,
+            block: 0,
+            max_basis: 0,
+            tol: 1e-11,
+            shift: Shift::Auto,
+            method: Method::Auto,
+            max_restarts: 200,
+            seed: 0x005e_ed0f_4ea7,
+            slices: 0,
+            guard: 0,
+            debug_drop_pairs: 0,
+        }
+    }
+}
+
+/// Eigenpairs of L φ = λ M φ.
+#[derive(Clone, Debug)]
+pub struct Eigenbasis {
+    /// k eigenvalues, ascending
+    pub eigenvalues: Vec<f64>,
+    /// #V by k eigenvectors, M-orthonormal (ΦᵀMΦ = I), the entry of largest
+    /// magnitude of each column positive; zero rows at removed Dirichlet
+    /// boundary vertices
+    pub eigenvectors: Mat<f64>,
+    /// #V mass diagonal M (the full mesh's, boundary vertices included)
+    pub mass: Vec<f64>,
+}
+
+/// Everything measured about a solve (times in wall seconds).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SolveReport {
+    /// unknowns of the eigenproblem (active vertices)
+    pub n: usize,
+    /// vertices of the mesh
+    pub n_vertices: usize,
+    /// eigenpairs returned
+    pub k: usize,
+    /// "krylov" or "dense"
+    pub method: &'static str,
+    /// threads used
+    pub threads: usize,
+    /// the shift σ
+    pub sigma: f64,
+    /// assembly of L and M (from the LaplaceBeltrami report)
+    pub assembly_s: f64,
+    /// symbolic analysis + numeric Cholesky of L − σM (+ the adaptive count)
+    pub factor_s: f64,
+    /// the Krylov iteration (including its sparse solves) or dense solve
+    pub solve_s: f64,
+    /// of which in the sparse triangular solves
+    pub solve_op_s: f64,
+    /// of which in block Gram–Schmidt
+    pub solve_orth_s: f64,
+    /// of which in block QR
+    pub solve_qr_s: f64,
+    /// of which in Rayleigh–Ritz
+    pub solve_rr_s: f64,
+    /// of which in restarts / Ritz vector formation
+    pub solve_restart_s: f64,
+    /// blocks re-projected after an ill-conditioned QR
+    pub reprojections: usize,
+    /// inertia factorization(s), residuals, orthonormality
+    pub verify_s: f64,
+    /// everything after the mesh was loaded (assembly included)
+    pub total_s: f64,
+    /// max over pairs of ‖Lφ − λMφ‖ / (|λ|‖Mφ‖ + ‖Lφ‖) (see
+    /// [`crate::verify::Quality::residuals`])
+    pub residual: f64,
+    /// max normwise backward error (the reference's measure)
+    pub backward_error: f64,
+    /// per returned pair (ascending λ): the residual measure of `residual`
+    pub pair_residuals: Vec<f64>,
+    /// max |ΦᵀMΦ − I|
+    pub orthonormality: f64,
+    /// the inertia shift τ (between λ_k … and the next eigenvalue)
+    pub tau: f64,
+    /// eigenvalues below τ by Sylvester inertia
+    pub inertia_below: usize,
+    /// computed eigenvalues below τ (equal to `inertia_below` when verified)
+    pub computed_below: usize,
+    /// true when inertia, residual ≤ 1e-8 and orthonormality ≤ 1e-10 hold
+    pub verified: bool,
+    /// Krylov restarts, summed over runs
+    pub iterations: usize,
+    /// Krylov runs (slices + recoveries)
+    pub krylov_runs: usize,
+    /// spectrum slices used (1 = a single shift)
+    pub slices: usize,
+    /// recoveries after an inertia mismatch
+    pub recoveries: usize,
+    /// sparse solves, counted per right-hand side column
+    pub solves: usize,
+    /// block size used
+    pub block: usize,
+    /// maximum basis size used
+    pub max_basis: usize,
+    /// stored entries of the Cholesky factor
+    pub factor_nnz: usize,
+    /// clamped cotangents (from assembly)
+    pub clamped_cotangents: usize,
+    /// degenerate faces (from assembly)
+    pub degenerate_faces: usize,
+    /// adaptive mode: the bound e^(−λ_{k+1} t_min) on every dropped term
+    pub truncation_bound: Option<f64>,
+    /// adaptive mode: the count was limited by k_max
+    pub truncated_by_k_max: bool,
+}
+
+fn sigma_for(
+    shift: Shift,
+    lower: &faer::sparse::SparseColMat<usize, f64>,
+    diag: &[usize],
+    m: &[f64],
+) -> Result<f64, SpectralError> {
+    match shift {
+        Shift::Auto => {
+            let area: f64 = m.iter().sum();
+            Ok(-2.0 * std::f64::consts::PI / area)
+        }
+        Shift::Reference => {
+            let v = lower.val();
+            let mean = diag.iter().zip(m).map(|(&p, &mi)| v[p] / mi).sum::<f64>() / m.len() as f64;
+            Ok(-1e-8 * mean)
+        }
+        Shift::Fixed(s) => {
+            if s < 0.0 && s.is_finite() {
+                Ok(s)
+            } else {
+                Err(SpectralError::InvalidOption(format!(
+                    "shift must be negative, got {s}"
+                )))
+            }
+        }
+    }
+}
+
+/// Converged pairs gathered so far: eigenvalue estimates and the
+/// Euclidean-orthonormal vectors y = M^{1/2} φ.
+struct Found {
+    lambda: Vec<f64>,
+    y: Mat<f64>,
+}
+
+impl Found {
+    fn sorted(self) -> Self {
+        let mut idx: Vec<usize> = (0..self.lambda.len()).collect();
+        idx.sort_by(|&a, &b| self.lambda[a].total_cmp(&self.lambda[b]));
+        let lambda = idx.iter().map(|&i| self.lambda[i]).collect();
+        let y = Mat::<f64>::from_fn(self.y.nrows(), idx.len(), |r, c| self.y[(r, idx[c])]);
+        Self { lambda, y }
+    }
+}
+
+/// Picks τ for the inertia check: the largest relative gap λ[g] − λ[g−1]
+/// with k ≤ g ≤ min(c − 1, k + extra); returns (g, τ, relative gap).
+fn pick_tau(lambda: &[f64], k: usize, extra: usize) -> Option<(usize, f64, f64)> {
+    let c = lambda.len();
+    if c <= k {
+        return None;
+    }
+    let mut best: Option<(usize, f64, f64)> = None;
+    for g in k..=(c - 1).min(k + extra) {
+        let lo = lambda[g - 1];
+        let hi = lambda[g];
+        let rel = (hi - lo) / hi.abs().max(lo.abs()).max(f64::MIN_POSITIVE);
+        if best.is_none_or(|b| rel > b.2) {
+            best = Some((g, 0.5 * (lo + hi), rel));
+        }
+    }
+    best
+}
+
+/// Block size: 8 for k ≥ 100 (measured best at k = 200: larger blocks make
+/// the products more efficient but need many more Krylov columns), smaller
+/// for small k.
+fn auto_block(k: usize) -> usize {
+    (k / 12).clamp(4, 8)
+}
+
+/// Computes the smallest eigenpairs of L φ = λ M φ and verifies them.
+///
+/// Inputs: the assembled operator and options. Output: the eigenbasis
+/// (ascending eigenvalues, #V by k M-orthonormal eigenvectors) and the
+/// report. Errors: invalid options, k larger than the problem, a failed
+/// factorization, or a result that could not be verified after recovery.
+pub fn solve_eigen(
+    lb: &LaplaceBeltrami,
+    opts: &EigenOptions,
+) -> Result<(Eigenbasis, SolveReport), SpectralError> {
+    let t_total = Instant::now();
+    let threads = opts.threads.max(1);
+    let par = par_of(threads);
+    let (lower, diag, m) = lb.active_problem();
+    let n = m.len();
+    let mut rep = SolveReport {
+        n,
+        n_vertices: lb.n_vertices(),
+        threads,
+        assembly_s: lb.report.assembly_s,
+        clamped_cotangents: lb.report.clamped_cotangents,
+        degenerate_faces: lb.report.degenerate_faces,
+        ..Default::default()
+    };
+    let t = Instant::now();
+    let sigma = sigma_for(opts.shift, &lower, &diag, &m)?;
+    rep.sigma = sigma;
+    let pencil = Pencil::new(lower, diag, m)?;
+    rep.factor_nnz = pencil.factor_nnz();
+
+    // how many pairs
+    let k = match opts.count {
+        EigenCount::Fixed(k) => k,
+        EigenCount::Adaptive { t_min, tol, k_max } => {
+            if !(t_min > 0.0 && tol > 0.0 && tol < 1.0) {
+                return Err(SpectralError::InvalidOption(format!(
+                    "adaptive count needs t_min > 0 and 0 < tol < 1 (t_min {t_min}, tol {tol})"
+                )));
+            }
+            let cut = -tol.ln() / t_min;
+            let c = count_below(&pencil, cut, par).ok_or_else(|| {
+                SpectralError::Factorization("inertia at the adaptive cut failed".into())
+            })?;
+            rep.truncated_by_k_max = c.negative > k_max;
+            c.negative.clamp(1, k_max.max(1))
+        }
+    };
+    if k == 0 {
+        return Err(SpectralError::InvalidOption("k must be at least 1".into()));
+    }
+    if k > n {
+        return Err(SpectralError::TooManyEigenpairs { k, n });
+    }
+    let block = if opts.block > 0 {
+        opts.block
+    } else {
+        auto_block(k)
+    };
+    let guard = if opts.guard > 0 {
+        opts.guard
+    } else {
+        block.max(8)
+    };
+    let nev = k + guard;
+    let mut max_basis = if opts.max_basis > 0 {
+        opts.max_basis
+    } else {
+        (2 * nev).max(nev + 4 * block)
+    };
+    max_basis = max_basis.div_ceil(block) * block;
+    let use_dense = match opts.method {
+        Method::Dense => true,
+        Method::Krylov => false,
+        Method::Auto => n <= 400 || max_basis + 2 * block > n,
+    };
+    let sqrt_m: Vec<f64> = pencil.mass.iter().map(|x| x.sqrt()).collect();
+
+    let mut found: Found;
+    if use_dense {
+        rep.method = "dense";
+        rep.factor_s = t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        // Ã = M^{-1/2} L M^{-1/2}, eigenvectors y = M^{1/2} φ
+        let a = pencil.lower.as_ref();
+        let cp = a.symbolic().col_ptr();
+        let ri = a.symbolic().row_idx();
+        let av = a.val();
+        let mut dense = Mat::<f64>::zeros(n, n);
+        for j in 0..n {
+            for p in cp[j]..cp[j + 1] {
+                let i = ri[p];
+                let v = av[p] / (sqrt_m[i] * sqrt_m[j]);
+                dense[(i, j)] = v;
+                dense[(j, i)] = v;
+            }
+        }
+        let (vals, u) = sym_eig(dense.as_ref(), par)?;
+        let c = (k + guard).min(n);
+        found = Found {
+            lambda: vals[..c].to_vec(),
+            y: u.as_ref().subcols(0, c).to_owned(),
+        };
+        rep.solve_s = t.elapsed().as_secs_f64();
+    } else if let Some(f) = {
+        let slices = match opts.slices {
+            0 => 1,
+            s => s,
+        };
+        if slices > 1 {
+            solve_sliced(
+                &pencil, &sqrt_m, sigma, k, block, guard, slices, opts, &mut rep, t,
+            )?
+        } else {
+            None
+        }
+    } {
+        rep.method = "krylov";
+        // the union of the slices' Ritz vectors: one Rayleigh–Ritz step makes
+        // vectors from different slices exactly M-orthogonal
+        let tv = Instant::now();
+        found = rayleigh_ritz(&pencil, &sqrt_m, f.y, threads)?;
+        rep.verify_s += tv.elapsed().as_secs_f64();
+    } else {
+        rep.method = "krylov";
+        rep.slices = 1;
+        let chol = pencil.cholesky(sigma, par)?;
+        rep.factor_s = t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let mut op = |x: MatRef<'_, f64>, mut w: MatMut<'_, f64>| {
+            for j in 0..x.ncols() {
+                for i in 0..n {
+                    w[(i, j)] = sqrt_m[i] * x[(i, j)];
+                }
+            }
+            chol.solve_in_place(w.rb_mut(), threads);
+            for j in 0..x.ncols() {
+                for i in 0..n {
+                    w[(i, j)] *= sqrt_m[i];
+                }
+            }
+        };
+        let kopts = KrylovOptions {
+            nev,
+            block,
+            max_basis,
+            tol: opts.tol,
+            max_restarts: opts.max_restarts,
+            seed: opts.seed,
+            par,
+        };
+        let res = block_krylov_schur(n, &mut op, None, &kopts)?;
+        rep.iterations += res.restarts;
+        rep.solves += res.applications;
+        rep.solve_op_s += res.op_s;
+        rep.solve_orth_s += res.orth_s;
+        rep.solve_qr_s += res.qr_s;
+        rep.solve_rr_s += res.rr_s;
+        rep.solve_restart_s += res.restart_s;
+        rep.reprojections += res.reprojections;
+        rep.krylov_runs = 1;
+        if !res.converged {
+            return Err(SpectralError::NoConvergence(format!(
+                "{} of {} Ritz pairs converged after {} restarts",
+                res.theta.len(),
+                nev,
+                res.restarts
+            )));
+        }
+        found = Found {
+            lambda: res.theta.iter().map(|&th| sigma + 1.0 / th).collect(),
+            y: res.vectors,
+        }
+        .sorted();
+        if opts.debug_drop_pairs > 0 {
+            let d = opts
+                .debug_drop_pairs
+                .min(found.lambda.len().saturating_sub(2));
+            let keep: Vec<usize> = (0..found.lambda.len())
+                .filter(|&i| i == 0 || i > d)
+                .collect();
+            found = Found {
+                lambda: keep.iter().map(|&i| found.lambda[i]).collect(),
+                y: Mat::<f64>::from_fn(n, keep.len(), |r, c| found.y[(r, keep[c])]),
+            };
+        }
+        rep.solve_s = t.elapsed().as_secs_f64();
+
+        // inertia check, with recovery by deflated restarts
+        let tv = Instant::now();
+        let mut attempt = 0;
+        loop {
+            let (g, tau, _gap) = pick_tau(&found.lambda, k, guard).ok_or_else(|| {
+                SpectralError::Verification("no eigenvalue gap after the k-th".into())
+            })?;
+            let inertia = count_below(&pencil, tau, par).ok_or_else(|| {
+                SpectralError::Verification(format!("LDLᵀ at τ = {tau:e} failed"))
+            })?;
+            rep.tau = inertia.tau;
+            rep.inertia_below = inertia.negative;
+            rep.computed_below = g;
+            if inertia.negative == g {
+                break;
+            }
+            if inertia.negative < g || attempt >= 6 {
+                return Err(SpectralError::Verification(format!(
+                    "inertia counts {} eigenvalues below τ = {tau:e}, {g} were computed",
+                    inertia.negative
+                )));
+            }
+            // missed eigenvalues: search the M-orthogonal complement of what
+            // was found, from a fresh start block
+            attempt += 1;
+            rep.recoveries += 1;
+            let missing = inertia.negative - g;
+            let tr = Instant::now();
+            let room = n - found.y.ncols();
+            let nev2 = missing + guard;
+            let mb2 = (2 * nev2).max(nev2 + 4 * block).div_ceil(block) * block;
+            if mb2 + block > room {
+                return Err(SpectralError::Verification(format!(
+                    "{missing} eigenvalues were missed and the problem is too small to recover"
+                )));
+            }
+            let kopts2 = KrylovOptions {
+                nev: nev2,
+                max_basis: mb2,
+                seed: opts.seed.wrapping_add(attempt as u64),
+                ..kopts
+            };
+            let res2 = block_krylov_schur(n, &mut op, Some(found.y.as_ref()), &kopts2)?;
+            rep.iterations += res2.restarts;
+            rep.solves += res2.applications;
+            rep.solve_op_s += res2.op_s;
+            rep.solve_orth_s += res2.orth_s;
+            rep.solve_qr_s += res2.qr_s;
+            rep.solve_rr_s += res2.rr_s;
+            rep.solve_restart_s += res2.restart_s;
+            rep.reprojections += res2.reprojections;
+            rep.solve_orth_s += res2.orth_s;
+            rep.solve_qr_s += res2.qr_s;
+            rep.solve_rr_s += res2.rr_s;
+            rep.solve_restart_s += res2.restart_s;
+            rep.reprojections += res2.reprojections;
+            rep.krylov_runs += 1;
+            let mut lambda = found.lambda.clone();
+            lambda.extend(res2.theta.iter().map(|&th| sigma + 1.0 / th));
+            let c0 = found.y.ncols();
+            let c1 = res2.vectors.ncols();
+            let y = Mat::<f64>::from_fn(n, c0 + c1, |r, c| {
+                if c < c0 {
+                    found.y[(r, c)]
+                } else {
+                    res2.vectors[(r, c - c0)]
+                }
+            });
+            found = Found { lambda, y }.sorted();
+            rep.solve_s += tr.elapsed().as_secs_f64();
+        }
+        rep.verify_s += tv.elapsed().as_secs_f64();
+    }
+    if use_dense {
+        let tv = Instant::now();
+        if let Some((g, tau, _)) = pick_tau(&found.lambda, k, guard) {
+            if let Some(inertia) = count_below(&pencil, tau, par) {
+                rep.tau = inertia.tau;
+                rep.inertia_below = inertia.negative;
+                rep.computed_below = g;
+            }
+        } else {
+            // k = n: every eigenvalue was computed
+            rep.inertia_below = n;
+            rep.computed_below = n;
+            rep.tau = f64::INFINITY;
+        }
+        rep.verify_s += tv.elapsed().as_secs_f64();
+    }
+
+    // adaptive truncation bound from the first dropped eigenvalue
+    if let EigenCount::Adaptive { t_min, .. } = opts.count {
+        rep.truncation_bound = found.lambda.get(k).map(|&l| (-l * t_min).exp());
+    }
+
+    // final k pairs: φ = M^{-1/2} y, verified on the original pencil
+    let tv = Instant::now();
+    let mut phi = Mat::<f64>::from_fn(n, k, |i, c| found.y[(i, c)] / sqrt_m[i]);
+    drop(found);
+    let q = check(&pencil.lower, &pencil.mass, phi.as_ref(), threads);
+    // order by Rayleigh quotient (more accurate than the Ritz values)
+    let mut idx: Vec<usize> = (0..k).collect();
+    idx.sort_by(|&a, &b| q.rayleigh[a].total_cmp(&q.rayleigh[b]));
+    let eigenvalues: Vec<f64> = idx.iter().map(|&i| q.rayleigh[i]).collect();
+    if idx.iter().enumerate().any(|(a, &b)| a != b) {
+        phi = Mat::<f64>::from_fn(n, k, |i, c| phi[(i, idx[c])]);
+    }
+    rep.residual = q.residuals.iter().cloned().fold(0.0, f64::max);
+    rep.pair_residuals = idx.iter().map(|&i| q.residuals[i]).collect();
+    rep.backward_error = q.backward_errors.iter().cloned().fold(0.0, f64::max);
+    rep.orthonormality = q.orthonormality;
+    rep.verify_s += tv.elapsed().as_secs_f64();
+    rep.k = k;
+    rep.block = block;
+    rep.max_basis = if use_dense { n } else { max_basis };
+    rep.verified = rep.inertia_below == rep.computed_below
+        && rep.residual <= 1e-8
+        && rep.orthonormality <= 1e-10;
+
+    // sign convention, then pad to all vertices
+    let nv = lb.n_vertices();
+    let mut full = Mat::<f64>::zeros(nv, k);
+    for c in 0..k {
+        let mut best = 0usize;
+        let mut bv = -1.0f64;
+        for i in 0..n {
+            let a = phi[(i, c)].abs();
+            if a > bv {
+                bv = a;
+                best = i;
+            }
+        }
+        let s = if phi[(best, c)] < 0.0 { -1.0 } else { 1.0 };
+        for i in 0..n {
+            full[(lb.active[i], c)] = s * phi[(i, c)];
+        }
+    }
+    rep.total_s = rep.assembly_s + t_total.elapsed().as_secs_f64();
+    Ok((
+        Eigenbasis {
+            eigenvalues,
+            eigenvectors: full,
+            mass: lb.mass.clone(),
+        },
+        rep,
+    ))
+}
+
+/// One slice's eigenvalues, Euclidean y-vectors and Krylov statistics.
+type SliceResult = (Vec<f64>, Mat<f64>, crate::lanczos::KrylovResult);
+
+/// Spectrum slicing: finds the eigenvalues below an upper cut c (with
+/// k ≤ N(c) by inertia) in `slices` intervals, each by its own shift-invert
+/// run. Returns `None` when the slicing set-up does not work out (too few
+/// eigenvalues per slice, an interval count not matched, no convergence);
+/// the caller then uses a single shift.
+#[allow(clippy::too_many_arguments)]
+fn solve_sliced(
+    pencil: &Pencil,
+    sqrt_m: &[f64],
+    sigma0: f64,
+    k: usize,
+    block: usize,
+    guard: usize,
+    slices: usize,
+    opts: &EigenOptions,
+    rep: &mut SolveReport,
+    t_factor: Instant,
+) -> Result<Option<Found>, SpectralError> {
+    let threads = opts.threads.max(1);
+    let par = par_of(threads);
+    let n = pencil.n();
+    let area: f64 = pencil.mass.iter().sum();
+    // upper cut: Weyl's law λ_j ≈ 4πj/A as first guess, corrected by counts
+    let target = k + guard;
+    let hi_ok = k + (3 * guard).max(k / 4);
+    let mut c = 4.0 * std::f64::consts::PI * target as f64 / area;
+    let mut top = None;
+    for _ in 0..8 {
+        let Some(inr) = count_below(pencil, c, par) else {
+            return Ok(None);
+        };
+        let cnt = inr.negative;
+        if cnt < k {
+            c *= (target as f64 / cnt.max(1) as f64 * 1.05).clamp(1.05, 4.0);
+        } else if cnt > hi_ok {
+            c *= (target as f64 / cnt as f64).clamp(0.25, 0.97);
+        } else {
+            top = Some((inr.tau, cnt));
+            break;
+        }
+    }
+    let Some((c_top, n_top)) = top else {
+        return Ok(None);
+    };
+    if n_top >= n {
+        return Ok(None);
+    }
+    let mut cuts = vec![f64::NEG_INFINITY];
+    let mut counts = vec![0usize];
+    for sidx in 1..slices {
+        let Some(inr) = count_below(pencil, c_top * sidx as f64 / slices as f64, par) else {
+            return Ok(None);
+        };
+        cuts.push(inr.tau);
+        counts.push(inr.negative);
+    }
+    cuts.push(c_top);
+    counts.push(n_top);
+    if (0..slices).any(|s| counts[s + 1] < counts[s] + guard) {
+        return Ok(None);
+    }
+    rep.factor_s = t_factor.elapsed().as_secs_f64();
+    let t_solve = Instant::now();
+    let inner_threads = if threads >= slices {
+        threads / slices
+    } else {
+        1
+    };
+    let run = |s: usize, thr: usize| -> Result<Option<SliceResult>, SpectralError> {
+        let want = counts[s + 1] - counts[s];
+        let p = par_of(thr);
+        let (shift, factor) = if s == 0 {
+            (sigma0, pencil.cholesky(sigma0, p)?)
+        } else {
+            let mid = 0.5 * (cuts[s] + cuts[s + 1]);
+            match pencil.ldlt_factor(mid, p)? {
+                Some(f) => (mid, f),
+                None => return Ok(None),
+            }
+        };
+        let mut op = |x: MatRef<'_, f64>, mut w: MatMut<'_, f64>| {
+            for j in 0..x.ncols() {
+                for i in 0..n {
+                    w[(i, j)] = sqrt_m[i] * x[(i, j)];
+                }
+            }
+            factor.solve_in_place(w.rb_mut(), thr);
+            for j in 0..x.ncols() {
+                for i in 0..n {
+                    w[(i, j)] *= sqrt_m[i];
+                }
+            }
+        };
+        let nev = want + guard;
+        let max_basis = if opts.max_basis > 0 {
+            opts.max_basis
+        } else {
+            (2 * nev).max(nev + 4 * block)
+        }
+        .div_ceil(block)
+            * block;
+        if max_basis + 2 * block > n {
+            return Ok(None);
+        }
+        let res = block_krylov_schur(
+            n,
+            &mut op,
+            None,
+            &KrylovOptions {
+                nev,
+                block,
+                max_basis,
+                tol: opts.tol,
+                max_restarts: opts.max_restarts,
+                seed: opts.seed.wrapping_add(1000 * s as u64),
+                par: p,
+            },
+        )?;
+        if !res.converged {
+            return Ok(None);
+        }
+        let (lo, hi) = (cuts[s], cuts[s + 1]);
+        let lam_all: Vec<f64> = res.theta.iter().map(|&t| shift + 1.0 / t).collect();
+        let sel: Vec<usize> = (0..res.theta.len())
+            .filter(|&i| lam_all[i] >= lo && lam_all[i] < hi)
+            .collect();
+        if sel.len() != want {
+            return Ok(None);
+        }
+        let lam = sel.iter().map(|&i| lam_all[i]).collect();
+        let y = Mat::<f64>::from_fn(n, sel.len(), |r, c| res.vectors[(r, sel[c])]);
+        Ok(Some((lam, y, res)))
+    };
+    let results: Vec<Result<Option<_>, SpectralError>> = if threads > 1 {
+        std::thread::scope(|sc| {
+            let handles: Vec<_> = (0..slices)
+                .map(|s| sc.spawn(move || run(s, inner_threads)))
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| {
+                    h.join().unwrap_or_else(|_| {
+                        Err(SpectralError::NoConvergence("slice thread panicked".into()))
+                    })
+                })
+                .collect()
+        })
+    } else {
+        (0..slices).map(|s| run(s, 1)).collect()
+    };
+    let mut lambda = Vec::new();
+    let mut ys = Vec::new();
+    for r in results {
+        let Some((l, y, res)) = r? else {
+            return Ok(None);
+        };
+        rep.iterations += res.restarts;
+        rep.solves += res.applications;
+        rep.solve_op_s += res.op_s;
+        rep.solve_orth_s += res.orth_s;
+        rep.solve_qr_s += res.qr_s;
+        rep.solve_rr_s += res.rr_s;
+        rep.solve_restart_s += res.restart_s;
+        rep.reprojections += res.reprojections;
+        rep.krylov_runs += 1;
+        lambda.extend(l);
+        ys.push(y);
+    }
+    let total: usize = ys.iter().map(|y| y.ncols()).sum();
+    let mut y = Mat::<f64>::zeros(n, total);
+    let mut c0 = 0;
+    for part in &ys {
+        y.as_mut().subcols_mut(c0, part.ncols()).copy_from(part);
+        c0 += part.ncols();
+    }
+    rep.solve_s = t_solve.elapsed().as_secs_f64();
+    rep.slices = slices;
+    rep.tau = c_top;
+    rep.inertia_below = n_top;
+    rep.computed_below = total;
+    Ok(Some(Found { lambda, y }.sorted()))
+}
+
+/// Rayleigh–Ritz on the span of given vectors: with Φ = M^{-1/2} Y, solves
+/// (ΦᵀLΦ) z = μ (ΦᵀMΦ) z and returns the Ritz values (ascending) and the
+/// Euclidean-orthonormal y-vectors M^{1/2} Φ Z.
+///
+/// Inputs: the pencil, n masses' square roots, `y` n by K (nearly
+/// orthonormal), threads. Output: K Ritz pairs.
+fn rayleigh_ritz(
+    pencil: &Pencil,
+    sqrt_m: &[f64],
+    y: Mat<f64>,
+    threads: usize,
+) -> Result<Found, SpectralError> {
+    let par = par_of(threads);
+    let n = y.nrows();
+    let kk = y.ncols();
+    let phi = Mat::<f64>::from_fn(n, kk, |i, c| y[(i, c)] / sqrt_m[i]);
+    let lphi = crate::verify::sym_spmm(&pencil.lower, phi.as_ref(), threads);
+    let mut a = Mat::<f64>::zeros(kk, kk);
+    faer::linalg::matmul::matmul(
+        a.as_mut(),
+        faer::Accum::Replace,
+        phi.transpose(),
+        lphi.as_ref(),
+        1.0,
+        par,
+    );
+    drop(lphi);
+    drop(phi);
+    let mut bm = Mat::<f64>::zeros(kk, kk);
+    faer::linalg::matmul::matmul(
+        bm.as_mut(),
+        faer::Accum::Replace,
+        y.transpose(),
+        y.as_ref(),
+        1.0,
+        par,
+    );
+    // B = RᵀR (upper R), C = R⁻ᵀ A R⁻¹
+    let mut r = Mat::<f64>::zeros(kk, kk);
+    for j in 0..kk {
+        let mut d = bm[(j, j)];
+        for q in 0..j {
+            d -= r[(q, j)] * r[(q, j)];
+        }
+        if !(d > 0.0) {
+            return Err(SpectralError::Verification(
+                "Ritz basis is not linearly independent".into(),
+            ));
+        }
+        let rjj = d.sqrt();
+        r[(j, j)] = rjj;
+        for i in j + 1..kk {
+            let mut s = bm[(j, i)];
+            for q in 0..j {
+                s -= r[(q, j)] * r[(q, i)];
+            }
+            r[(j, i)] = s / rjj;
+        }
+    }
+    let mut rinv = Mat::<f64>::zeros(kk, kk);
+    for j in 0..kk {
+        rinv[(j, j)] = 1.0 / r[(j, j)];
+        for i in (0..j).rev() {
+            let mut s = 0.0;
+            for q in i + 1..=j {
+                s += r[(i, q)] * rinv[(q, j)];
+            }
+            rinv[(i, j)] = -s / r[(i, i)];
+        }
+    }
+    let mut tmp = Mat::<f64>::zeros(kk, kk);
+    faer::linalg::matmul::matmul(
+        tmp.as_mut(),
+        faer::Accum::Replace,
+        a.as_ref(),
+        rinv.as_ref(),
+        1.0,
+        par,
+    );
+    let mut cmat = Mat::<f64>::zeros(kk, kk);
+    faer::linalg::matmul::matmul(
+        cmat.as_mut(),
+        faer::Accum::Replace,
+        rinv.transpose(),
+        tmp.as_ref(),
+        1.0,
+        par,
+    );
+    for j in 0..kk {
+        for i in 0..j {
+            let s = 0.5 * (cmat[(i, j)] + cmat[(j, i)]);
+            cmat[(i, j)] = s;
+            cmat[(j, i)] = s;
+        }
+    }
+    let (vals, z) = sym_eig(cmat.as_ref(), par)?;
+    let mut w = Mat::<f64>::zeros(kk, kk);
+    faer::linalg::matmul::matmul(
+        w.as_mut(),
+        faer::Accum::Replace,
+        rinv.as_ref(),
+        z.as_ref(),
+        1.0,
+        par,
+    );
+    let mut ynew = Mat::<f64>::zeros(n, kk);
+    faer::linalg::matmul::matmul(
+        ynew.as_mut(),
+        faer::Accum::Replace,
+        y.as_ref(),
+        w.as_ref(),
+        1.0,
+        par,
+    );
+    Ok(Found {
+        lambda: vals,
+        y: ynew,
+    })
+}

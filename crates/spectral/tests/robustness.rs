@@ -1,0 +1,375 @@
+//! Determinism, degenerate input, dense cross-checks of the Krylov solver
+//! and of the LDLᵀ inertia, intrinsic Delaunay, adaptive k, error cases.
+#![allow(clippy::needless_range_loop)] // index loops mirror the math
+
+mod common;
+use common::{assert_basis, assert_quality, solve};
+use common::{icosphere, rectangle, torus};
+use heatseek_spectral::factor::Pencil;
+use heatseek_spectral::inertia::count_below;
+use heatseek_spectral::{
+    solve_eigen, EigenCount, EigenOptions, LaplaceBeltrami, LaplacianOptions, Method, SpectralError,
+};
+
+fn jitter(v: &mut [[f64; 3]], amount: f64, seed: u64) {
+    let mut rng = heatseek_spectral::rng::SplitMix64::new(seed);
+    for p in v.iter_mut() {
+        for x in p.iter_mut() {
+            *x += amount * rng.uniform_pm1();
+        }
+    }
+}
+
+#[test]
+fn two_solves_are_bit_identical() {
+    let (v, f) = torus(60, 30, 1.0, 0.4);
+    let lb = LaplaceBeltrami::assemble(&v, &f, &LaplacianOptions::default()).unwrap();
+    let opts = EigenOptions {
+        count: EigenCount::Fixed(40),
+        method: Method::Krylov,
+        ..Default::default()
+    };
+    let (a, _) = solve_eigen(&lb, &opts).unwrap();
+    let (b, _) = solve_eigen(&lb, &opts).unwrap();
+    assert_eq!(
+        a.eigenvalues
+            .iter()
+            .map(|x| x.to_bits())
+            .collect::<Vec<_>>(),
+        b.eigenvalues
+            .iter()
+            .map(|x| x.to_bits())
+            .collect::<Vec<_>>()
+    );
+    for c in 0..40 {
+        for i in 0..v.len() {
+            assert_eq!(
+                a.eigenvectors[(i, c)].to_bits(),
+                b.eigenvectors[(i, c)].to_bits()
+            );
+        }
+    }
+    // and with two threads (column-split solves, parallel products)
+    let opts2 = EigenOptions { threads: 2, ..opts };
+    let (c, _) = solve_eigen(&lb, &opts2).unwrap();
+    let (d, _) = solve_eigen(&lb, &opts2).unwrap();
+    assert_eq!(c.eigenvalues, d.eigenvalues);
+    for i in 0..40 {
+        assert!(
+            (a.eigenvalues[i] - c.eigenvalues[i]).abs() <= 1e-10 * a.eigenvalues[i].abs().max(1.0)
+        );
+    }
+}
+
+#[test]
+fn degenerate_triangles_give_finite_output() {
+    let (mut v, mut f) = rectangle(1.0, 1.0, 30, 30);
+    // a zero-area triangle (collinear) and a needle, glued to the grid
+    let n = v.len() as u32;
+    v.push([0.5, 1.0, 0.0]); // duplicate position of an existing vertex
+    v.push([0.25, 1.0 + 1e-13, 0.0]);
+    f.push([0, 1, 2]); // collinear along the bottom edge: zero area
+    f.push([n, n + 1, 30 * 31 + 15]);
+    f.push([5, 5, 6]); // repeated vertex
+                       // a needle with resolvable but tiny angles (~2e-8 rad): |cot| ~ 5e7 is
+                       // clamped to cot_max = 1e6
+    let m = v.len() as u32;
+    v.push([2.0, 0.0, 0.0]);
+    v.push([3.0, 0.0, 0.0]);
+    v.push([2.5, 1e-8, 0.0]);
+    f.push([m, m + 1, m + 2]);
+    let lb = LaplaceBeltrami::assemble(&v, &f, &LaplacianOptions::default()).unwrap();
+    assert!(lb.report.degenerate_faces >= 2, "{:?}", lb.report);
+    assert!(lb.report.clamped_cotangents >= 2, "{:?}", lb.report);
+    assert!(lb.stiffness.val().iter().all(|x| x.is_finite()));
+    assert!(lb.mass.iter().all(|x| x.is_finite() && *x > 0.0));
+    let (b, r) = solve_eigen(
+        &lb,
+        &EigenOptions {
+            count: EigenCount::Fixed(20),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert!(r.clamped_cotangents + r.degenerate_faces > 0);
+    assert!(b.eigenvalues.iter().all(|x| x.is_finite()));
+    assert!((0..20).all(|c| (0..v.len()).all(|i| b.eigenvectors[(i, c)].is_finite())));
+    assert_eq!(r.inertia_below, r.computed_below);
+}
+
+#[test]
+fn krylov_matches_dense_and_inertia_matches_dense_counts() {
+    let (mut v, f) = icosphere(3); // 642 vertices
+    jitter(&mut v, 0.01, 7);
+    let lopts = LaplacianOptions::default();
+    let k = 60;
+    let (lb, kr, rk) = solve(
+        &v,
+        &f,
+        &lopts,
+        k,
+        EigenOptions {
+            method: Method::Krylov,
+            ..Default::default()
+        },
+    );
+    let (_, de, rd) = solve(
+        &v,
+        &f,
+        &lopts,
+        k,
+        EigenOptions {
+            method: Method::Dense,
+            ..Default::default()
+        },
+    );
+    assert_eq!(rk.method, "krylov");
+    assert_eq!(rd.method, "dense");
+    assert_quality(&rk);
+    assert_quality(&rd);
+    assert_basis(&kr);
+    for i in 0..k {
+        let rel = (kr.eigenvalues[i] - de.eigenvalues[i]).abs() / de.eigenvalues[i].abs().max(1.0);
+        assert!(
+            rel < 1e-10,
+            "{i}: {} vs {}",
+            kr.eigenvalues[i],
+            de.eigenvalues[i]
+        );
+    }
+    // eigenvectors agree up to rotations inside (near-)degenerate clusters:
+    // the first 16 (l = 0..3, followed by a gap) span the same space, so each
+    // Krylov vector has unit M-norm projection onto the dense subspace
+    let n = v.len();
+    let m = 16;
+    let mut worst = 0.0f64;
+    for a in 0..m {
+        let mut proj = 0.0;
+        for c in 0..m {
+            let mut s = 0.0;
+            for i in 0..n {
+                s += kr.eigenvectors[(i, a)] * kr.mass[i] * de.eigenvectors[(i, c)];
+            }
+            proj += s * s;
+        }
+        worst = worst.max((proj - 1.0).abs());
+    }
+    assert!(worst < 1e-8, "subspace mismatch {worst:e}");
+
+    // Sylvester inertia from the unpivoted sparse LDL^T against dense counts
+    let all = {
+        let (_, d, _) = solve(
+            &v,
+            &f,
+            &lopts,
+            n,
+            EigenOptions {
+                method: Method::Dense,
+                ..Default::default()
+            },
+        );
+        d.eigenvalues
+    };
+    let (lower, diag, mass) = lb.active_problem();
+    let pencil = Pencil::new(lower, diag, mass).unwrap();
+    let lmax = all[n - 1];
+    for t in 0..40 {
+        // taus across the spectrum, including near-eigenvalue ones
+        let tau = if t % 2 == 0 {
+            lmax * (t as f64 + 0.5) / 40.0
+        } else {
+            all[(t * 15) % n] * (1.0 + 1e-7)
+        };
+        let got = count_below(&pencil, tau, faer::Par::Seq).expect("inertia");
+        let expect = all.iter().filter(|&&l| l < got.tau).count();
+        assert_eq!(got.negative, expect, "tau {tau}");
+    }
+}
+
+#[test]
+fn intrinsic_delaunay_makes_weights_nonnegative() {
+    // a badly shaped mesh: grid with strongly displaced vertices in the plane
+    let (mut v, f) = rectangle(1.0, 1.0, 24, 24);
+    let mut rng = heatseek_spectral::rng::SplitMix64::new(3);
+    for p in v.iter_mut() {
+        if p[0] > 0.0 && p[0] < 1.0 && p[1] > 0.0 && p[1] < 1.0 {
+            p[0] += 0.018 * rng.uniform_pm1();
+            p[1] += 0.018 * rng.uniform_pm1();
+        }
+    }
+    let plain = LaplaceBeltrami::assemble(&v, &f, &LaplacianOptions::default()).unwrap();
+    assert!(
+        plain.report.negative_weights > 0,
+        "test mesh should have negative weights"
+    );
+    let lopts = LaplacianOptions {
+        intrinsic_delaunay: true,
+        ..Default::default()
+    };
+    let idt = LaplaceBeltrami::assemble(&v, &f, &lopts).unwrap();
+    assert!(idt.report.intrinsic_flips > 0);
+    assert_eq!(idt.report.negative_weights, 0);
+    assert!((idt.report.area - plain.report.area).abs() < 1e-12 * plain.report.area);
+    let (_, b, r) = solve(&v, &f, &lopts, 20, EigenOptions::default());
+    assert_quality(&r);
+    // flat square Neumann: pi^2 (m^2 + n^2) -> 0, pi^2, pi^2, 2 pi^2
+    let pi2 = std::f64::consts::PI.powi(2);
+    assert!((b.eigenvalues[1] / pi2 - 1.0).abs() < 2e-2);
+    assert!((b.eigenvalues[3] / (2.0 * pi2) - 1.0).abs() < 2e-2);
+}
+
+#[test]
+fn adaptive_count_and_bound() {
+    let (v, f) = icosphere(4); // 2562 vertices, unit sphere
+    let lb = LaplaceBeltrami::assemble(&v, &f, &LaplacianOptions::default()).unwrap();
+    // keep every pair with exp(-lambda t) >= 1e-3 at t = 0.1: lambda <= 69.08,
+    // i.e. l = 0..7 (l(l+1) = 56; l = 8 gives 72): 64 pairs
+    let t_min = 0.1;
+    let tol = 1e-3;
+    let (b, r) = solve_eigen(
+        &lb,
+        &EigenOptions {
+            count: EigenCount::Adaptive {
+                t_min,
+                tol,
+                k_max: 500,
+            },
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(b.eigenvalues.len(), 64);
+    assert_quality(&r);
+    let bound = r.truncation_bound.expect("bound");
+    assert!(bound < tol, "{bound}");
+    assert!(!r.truncated_by_k_max);
+    assert!((-b.eigenvalues[63] * t_min).exp() >= tol);
+}
+
+#[test]
+fn bad_input_is_an_error_not_a_panic() {
+    let o = LaplacianOptions::default();
+    assert_eq!(
+        LaplaceBeltrami::assemble(&[], &[], &o).unwrap_err(),
+        SpectralError::EmptyMesh
+    );
+    let v = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]];
+    assert!(matches!(
+        LaplaceBeltrami::assemble(&v, &[[0, 1, 3]], &o),
+        Err(SpectralError::IndexOutOfRange { .. })
+    ));
+    let w = [[0.0, f64::NAN, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]];
+    assert!(matches!(
+        LaplaceBeltrami::assemble(&w, &[[0, 1, 2]], &o),
+        Err(SpectralError::NonFiniteVertex { .. })
+    ));
+    let lb = LaplaceBeltrami::assemble(&v, &[[0, 1, 2]], &o).unwrap();
+    assert!(matches!(
+        solve_eigen(
+            &lb,
+            &EigenOptions {
+                count: EigenCount::Fixed(5),
+                ..Default::default()
+            }
+        ),
+        Err(SpectralError::TooManyEigenpairs { .. })
+    ));
+    // one triangle, Dirichlet: every vertex is on the boundary
+    let d = LaplacianOptions {
+        boundary: heatseek_spectral::BoundaryCondition::Dirichlet,
+        ..Default::default()
+    };
+    assert_eq!(
+        LaplaceBeltrami::assemble(&v, &[[0, 1, 2]], &d).unwrap_err(),
+        SpectralError::NoInteriorVertices
+    );
+    // and the tiny problem itself solves (dense path)
+    let (b, r) = solve_eigen(
+        &lb,
+        &EigenOptions {
+            count: EigenCount::Fixed(3),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(b.eigenvalues.len(), 3);
+    assert!(b.eigenvalues[0].abs() < 1e-12);
+    assert_eq!(r.method, "dense");
+}
+
+#[test]
+fn inertia_detects_and_recovers_missed_pairs() {
+    // drop 3 converged pairs after the first Krylov run (testing hook): the
+    // inertia count must notice and a deflated run must find them again
+    let (mut v, f) = icosphere(3);
+    jitter(&mut v, 0.005, 11);
+    let k = 30;
+    let lopts = LaplacianOptions::default();
+    let (_, b, r) = solve(
+        &v,
+        &f,
+        &lopts,
+        k,
+        EigenOptions {
+            method: Method::Krylov,
+            debug_drop_pairs: 3,
+            ..Default::default()
+        },
+    );
+    assert_quality(&r);
+    assert!(r.recoveries >= 1, "expected a recovery, report {r:?}");
+    let (_, d, _) = solve(
+        &v,
+        &f,
+        &lopts,
+        k,
+        EigenOptions {
+            method: Method::Dense,
+            ..Default::default()
+        },
+    );
+    for i in 0..k {
+        assert!(
+            (b.eigenvalues[i] - d.eigenvalues[i]).abs() <= 1e-10 * d.eigenvalues[i].abs().max(1.0)
+        );
+    }
+}
+
+#[test]
+fn spectrum_slicing_matches_single_shift() {
+    let (v, f) = icosphere(4); // 2562 vertices
+    let lopts = LaplacianOptions::default();
+    let k = 100;
+    let (_, one, r1) = solve(
+        &v,
+        &f,
+        &lopts,
+        k,
+        EigenOptions {
+            method: Method::Krylov,
+            slices: 1,
+            ..Default::default()
+        },
+    );
+    let (_, two, r2) = solve(
+        &v,
+        &f,
+        &lopts,
+        k,
+        EigenOptions {
+            method: Method::Krylov,
+            slices: 2,
+            ..Default::default()
+        },
+    );
+    assert_quality(&r1);
+    assert_quality(&r2);
+    assert_eq!(r2.slices, 2, "{r2:?}");
+    assert_basis(&two);
+    for i in 0..k {
+        assert!(
+            (one.eigenvalues[i] - two.eigenvalues[i]).abs()
+                <= 1e-10 * one.eigenvalues[i].abs().max(1.0)
+        );
+    }
+}
