@@ -826,26 +826,10 @@ fn rayleigh_ritz(
     let kk = y.ncols();
     let phi = Mat::<f64>::from_fn(n, kk, |i, c| y[(i, c)] / sqrt_m[i]);
     let lphi = crate::verify::sym_spmm(&pencil.lower, phi.as_ref(), threads);
-    let mut a = Mat::<f64>::zeros(kk, kk);
-    faer::linalg::matmul::matmul(
-        a.as_mut(),
-        faer::Accum::Replace,
-        phi.transpose(),
-        lphi.as_ref(),
-        1.0,
-        par,
-    );
+    let a = product(phi.transpose(), lphi.as_ref(), par);
     drop(lphi);
     drop(phi);
-    let mut bm = Mat::<f64>::zeros(kk, kk);
-    faer::linalg::matmul::matmul(
-        bm.as_mut(),
-        faer::Accum::Replace,
-        y.transpose(),
-        y.as_ref(),
-        1.0,
-        par,
-    );
+    let bm = product(y.transpose(), y.as_ref(), par);
     // B = RᵀR (upper R), C = R⁻ᵀ A R⁻¹
     let mut r = Mat::<f64>::zeros(kk, kk);
     for j in 0..kk {
@@ -879,24 +863,8 @@ fn rayleigh_ritz(
             rinv[(i, j)] = -s / r[(i, i)];
         }
     }
-    let mut tmp = Mat::<f64>::zeros(kk, kk);
-    faer::linalg::matmul::matmul(
-        tmp.as_mut(),
-        faer::Accum::Replace,
-        a.as_ref(),
-        rinv.as_ref(),
-        1.0,
-        par,
-    );
-    let mut cmat = Mat::<f64>::zeros(kk, kk);
-    faer::linalg::matmul::matmul(
-        cmat.as_mut(),
-        faer::Accum::Replace,
-        rinv.transpose(),
-        tmp.as_ref(),
-        1.0,
-        par,
-    );
+    let tmp = product(a.as_ref(), rinv.as_ref(), par);
+    let mut cmat = product(rinv.transpose(), tmp.as_ref(), par);
     for j in 0..kk {
         for i in 0..j {
             let s = 0.5 * (cmat[(i, j)] + cmat[(j, i)]);
@@ -905,26 +873,17 @@ fn rayleigh_ritz(
         }
     }
     let (vals, z) = sym_eig(cmat.as_ref(), par)?;
-    let mut w = Mat::<f64>::zeros(kk, kk);
-    faer::linalg::matmul::matmul(
-        w.as_mut(),
-        faer::Accum::Replace,
-        rinv.as_ref(),
-        z.as_ref(),
-        1.0,
-        par,
-    );
-    let mut ynew = Mat::<f64>::zeros(n, kk);
-    faer::linalg::matmul::matmul(
-        ynew.as_mut(),
-        faer::Accum::Replace,
-        y.as_ref(),
-        w.as_ref(),
-        1.0,
-        par,
-    );
+    let w = product(rinv.as_ref(), z.as_ref(), par);
+    let ynew = product(y.as_ref(), w.as_ref(), par);
     Ok(Found {
         lambda: vals,
         y: ynew,
     })
+}
+
+/// `a · b` as a new matrix.
+fn product(a: faer::MatRef<'_, f64>, b: faer::MatRef<'_, f64>, par: faer::Par) -> Mat<f64> {
+    let mut out = Mat::<f64>::zeros(a.nrows(), b.ncols());
+    faer::linalg::matmul::matmul(out.as_mut(), faer::Accum::Replace, a, b, 1.0, par);
+    out
 }
