@@ -44,8 +44,9 @@ pub fn parse(
     Ok(raw)
 }
 
-/// Refuses a declared vertex count before allocating for it: above the limit,
-/// or more than `available` records of at least one byte could hold.
+/// Refuses a declared vertex count above the limit, before anything is
+/// allocated for it (each parser also bounds its capacity by what the rest of
+/// the input could hold: [`bounded_capacity`]).
 pub(crate) fn check_vertex_count(count: u64, opts: &LoadOptions) -> Result<usize, MeshError> {
     if count > opts.max_vertices as u64 {
         return Err(MeshError::TooManyVertices {
@@ -56,6 +57,7 @@ pub(crate) fn check_vertex_count(count: u64, opts: &LoadOptions) -> Result<usize
     Ok(count as usize)
 }
 
+/// Refuses a declared face count above the limit.
 pub(crate) fn check_face_count(count: u64, opts: &LoadOptions) -> Result<usize, MeshError> {
     if count > opts.max_faces as u64 {
         return Err(MeshError::TooManyFaces {
