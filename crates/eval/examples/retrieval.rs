@@ -5,7 +5,7 @@
 //! distance between poses of one class against between classes.
 //!
 //! ```text
-//! cargo run --release -p heatseek-descriptor --example retrieval -- DATA_DIR [options]
+//! cargo run --release -p heatseek-eval --example retrieval -- DATA_DIR [options]
 //!   DATA_DIR holds CLASSES.tsv, poses/<class>/*, negatives/*
 //!   --k 200 --bc neumann|dirichlet --mass lumped|voronoi --a0 2e4
 //!   --signature hks|sihks|wks --words 48 --sigma cluster|center|hard
@@ -26,6 +26,7 @@ use heatseek_descriptor::{
     SiHksParams, SigmaRule, SignatureParams, Spectrum, SummaryParams, Vocabulary, VocabularyParams,
     WksParams,
 };
+use heatseek_eval::{ranking_scores, Roc};
 use heatseek_spectral::{
     solve_eigen, BoundaryCondition, EigenCount, EigenOptions, LaplaceBeltrami, LaplacianOptions,
     MassKind,
@@ -323,41 +324,28 @@ fn median(v: &mut [f64]) -> f64 {
     }
 }
 
-/// NN accuracy, mAP over pose queries; median distances within / between.
+/// NN, mAP, first tier (heatseek-eval's ranking scores) and EER, FPR at
+/// FNR = 1% (its ROC) over the pose queries; median distances within and
+/// between classes.
 fn report(method: &str, shapes: &[Shape], d: &[Vec<f64>]) {
     let n = shapes.len();
-    let (mut nn, mut ap_sum, mut queries) = (0usize, 0.0, 0usize);
-    let mut within = Vec::new();
-    let mut between = Vec::new();
+    let mut lists: Vec<Vec<bool>> = Vec::new();
+    let (mut within, mut between) = (Vec::new(), Vec::new());
     let mut per_class: BTreeMap<&str, (usize, usize)> = BTreeMap::new();
-    for q in 0..n {
-        if !shapes[q].pose {
-            continue;
-        }
+    for q in (0..n).filter(|&q| shapes[q].pose) {
         let mut order: Vec<usize> = (0..n).filter(|&j| j != q).collect();
         order.sort_by(|&a, &b| d[q][a].total_cmp(&d[q][b]));
-        let relevant = |j: usize| shapes[j].class == shapes[q].class;
-        let total_rel = order.iter().filter(|&&j| relevant(j)).count();
-        if total_rel == 0 {
-            continue;
-        }
-        queries += 1;
-        let hit = relevant(order[0]);
-        nn += hit as usize;
+        let list: Vec<bool> = order
+            .iter()
+            .map(|&j| shapes[j].class == shapes[q].class)
+            .collect();
         let e = per_class.entry(&shapes[q].class).or_default();
-        e.0 += hit as usize;
+        e.0 += list[0] as usize;
         e.1 += 1;
-        let (mut found, mut ap) = (0usize, 0.0);
-        for (rank, &j) in order.iter().enumerate() {
-            if relevant(j) {
-                found += 1;
-                ap += found as f64 / (rank + 1) as f64;
-            }
-        }
-        ap_sum += ap / total_rel as f64;
+        lists.push(list);
         for (j, &dist) in d[q].iter().enumerate() {
             if j != q {
-                if relevant(j) {
+                if shapes[j].class == shapes[q].class {
                     within.push(dist);
                 } else {
                     between.push(dist);
@@ -365,11 +353,17 @@ fn report(method: &str, shapes: &[Shape], d: &[Vec<f64>]) {
             }
         }
     }
+    let scores = ranking_scores(lists.iter().map(|l| l.as_slice()));
+    let roc = Roc::new(within.clone(), between.clone());
     let (mw, mb) = (median(&mut within), median(&mut between));
     println!(
-        "{method}: NN {:.3}, mAP {:.3} over {queries} queries; median distance same class {:.4e}, other class {:.4e} (ratio {:.2})",
-        nn as f64 / queries as f64,
-        ap_sum / queries as f64,
+        "{method}: NN {:.3}, mAP {:.3}, FT {:.3}, EER {:.2}%, FPR@FNR=1% {:.2}% over {} queries; median distance same class {:.4e}, other class {:.4e} (ratio {:.2})",
+        scores.nearest_neighbour,
+        scores.map,
+        scores.first_tier,
+        100.0 * roc.eer(),
+        100.0 * roc.fpr_at_fnr(0.01),
+        scores.queries,
         mw,
         mb,
         mw / mb
