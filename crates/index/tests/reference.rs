@@ -1,0 +1,359 @@
+//! The index against a naive reference scan: every k, sequential and rayon,
+//! with and without the 8-bit codes, through removals and re-inserts.
+
+use std::collections::BTreeMap;
+
+use heatseek_index::{Filter, Hit, Index, IndexError, Metric, Parallel, SearchParams};
+
+/// splitmix64: deterministic test data without a rand dependency.
+struct Rng(u64);
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    fn unit(&mut self) -> f32 {
+        (self.next() >> 40) as f32 / (1u64 << 24) as f32
+    }
+    fn below(&mut self, n: usize) -> usize {
+        (self.next() % n as u64) as usize
+    }
+    fn vector(&mut self, d: usize) -> Vec<f32> {
+        (0..d).map(|_| self.unit()).collect()
+    }
+}
+
+/// Naive reference: every admitted vector, sorted by (distance, id).
+fn reference(
+    model: &BTreeMap<u64, (u32, Vec<f32>)>,
+    metric: Metric,
+    q: &[f32],
+    k: usize,
+    filter: Filter,
+) -> Vec<(u64, f32)> {
+    let mut all: Vec<(u64, f32)> = model
+        .iter()
+        .filter(|(_, (tag, _))| match filter {
+            Filter::All => true,
+            Filter::Tag(t) => *tag == t,
+        })
+        .map(|(&id, (_, v))| (id, metric.distance(v, q).unwrap()))
+        .collect();
+    all.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
+    all.truncate(k);
+    all
+}
+
+fn plain(metric: Metric, a: &[f32], b: &[f32]) -> f64 {
+    let it = a.iter().zip(b).map(|(x, y)| (*x as f64 - *y as f64).abs());
+    match metric {
+        Metric::L1 => it.sum(),
+        Metric::L2 => it.map(|e| e * e).sum::<f64>().sqrt(),
+    }
+}
+
+fn all_params() -> Vec<SearchParams> {
+    let mut out = Vec::new();
+    for parallel in [Parallel::Sequential, Parallel::Rayon, Parallel::Auto] {
+        for use_codes in [false, true] {
+            out.push(SearchParams {
+                parallel,
+                use_codes,
+                // Small so that the code path (C < N) and its widening run.
+                min_candidates: 4,
+            });
+        }
+    }
+    out
+}
+
+fn check_all(
+    index: &Index,
+    model: &BTreeMap<u64, (u32, Vec<f32>)>,
+    rng: &mut Rng,
+    filters: &[Filter],
+) {
+    let n = model.len();
+    for _ in 0..3 {
+        let q = rng.vector(index.dim());
+        for &k in &[1, 2, 10, n.saturating_sub(1), n, n + 7] {
+            for &filter in filters {
+                let want = reference(model, index.metric(), &q, k, filter);
+                for p in all_params() {
+                    let got = index.search_with(&q, k, filter, &p).unwrap();
+                    let got_pairs: Vec<(u64, f32)> =
+                        got.iter().map(|h| (h.id, h.distance)).collect();
+                    assert_eq!(got_pairs, want, "k={k} filter={filter:?} params={p:?}");
+                    for (i, h) in got.iter().enumerate() {
+                        assert_eq!(h.rank, i + 1);
+                    }
+                }
+            }
+        }
+        // The kernel's f32 distance agrees with an f64 sum.
+        for (id, (_, v)) in model.iter().take(20) {
+            let h = index.search(&q, n, Filter::All).unwrap();
+            let hit = h.iter().find(|h| h.id == *id).unwrap();
+            let exact = plain(index.metric(), v, &q);
+            assert!((hit.distance as f64 - exact).abs() <= 1e-5 * exact.max(1.0));
+        }
+    }
+}
+
+fn run_reference(metric: Metric, d: usize, seed: u64) {
+    let mut rng = Rng(seed);
+    let mut index = Index::new(metric, d).unwrap();
+    let mut model = BTreeMap::new();
+    let filters = [Filter::All, Filter::Tag(1), Filter::Tag(2), Filter::Tag(9)];
+    for id in 0..300u64 {
+        let v = rng.vector(d);
+        let tag = (rng.below(3)) as u32;
+        index.insert_tagged(id * 3 + 1, tag, &v).unwrap();
+        model.insert(id * 3 + 1, (tag, v));
+    }
+    check_all(&index, &model, &mut rng, &filters);
+    index.build_codes();
+    check_all(&index, &model, &mut rng, &filters);
+
+    // Interleave removals, replacements and new inserts (the codes are
+    // updated with the old fit; values beyond its range are clamped).
+    for round in 0..3 {
+        for _ in 0..60 {
+            let ids: Vec<u64> = model.keys().copied().collect();
+            let id = ids[rng.below(ids.len())];
+            assert!(index.remove(id));
+            assert!(!index.remove(id));
+            model.remove(&id);
+        }
+        for _ in 0..40 {
+            let ids: Vec<u64> = model.keys().copied().collect();
+            let id = ids[rng.below(ids.len())];
+            let v: Vec<f32> = rng.vector(d).iter().map(|x| x * 1.5).collect();
+            index.insert_tagged(id, 2, &v).unwrap();
+            model.insert(id, (2, v));
+        }
+        for j in 0..50u64 {
+            let id = 10_000 + round * 100 + j;
+            let v = rng.vector(d);
+            index.insert_tagged(id, 1, &v).unwrap();
+            model.insert(id, (1, v));
+        }
+        assert_eq!(index.len(), model.len());
+        for (id, (tag, v)) in &model {
+            assert_eq!(index.get(*id), Some(v.as_slice()));
+            assert_eq!(index.tag(*id), Some(*tag));
+        }
+        check_all(&index, &model, &mut rng, &filters);
+    }
+}
+
+#[test]
+fn l1_matches_reference_with_updates() {
+    run_reference(Metric::L1, 37, 1);
+    run_reference(Metric::L1, 64, 2);
+}
+
+#[test]
+fn l2_matches_reference_with_updates() {
+    run_reference(Metric::L2, 37, 3);
+    run_reference(Metric::L2, 100, 4);
+}
+
+/// Large enough (N·D ≥ 2²⁰) that `Parallel::Auto` takes the rayon path.
+#[test]
+fn large_parallel_matches_sequential() {
+    let mut rng = Rng(7);
+    let d = 300;
+    let mut index = Index::new(Metric::L1, d).unwrap();
+    for id in 0..4000u64 {
+        index.insert(id, &rng.vector(d)).unwrap();
+    }
+    let seq = SearchParams {
+        parallel: Parallel::Sequential,
+        use_codes: false,
+        ..Default::default()
+    };
+    let qs: Vec<Vec<f32>> = (0..5).map(|_| rng.vector(d)).collect();
+    let want: Vec<Vec<Hit>> = qs
+        .iter()
+        .map(|q| index.search_with(q, 4000, Filter::All, &seq).unwrap())
+        .collect();
+    index.build_codes();
+    for (q, want) in qs.iter().zip(&want) {
+        for k in [1, 10, 100, 4000, 5000] {
+            let got = index.search(q, k, Filter::All).unwrap();
+            assert_eq!(&got[..], &want[..k.min(4000)]);
+        }
+    }
+}
+
+/// SS-BoF-like data: non-negative, skewed, in clusters (many near ties), at
+/// the real dimension. The code path's top-10 equals the exact top-10.
+fn codes_exact_on(data: &[Vec<f32>], queries: &[Vec<f32>], metric: Metric, expect_widening: bool) {
+    let d = data[0].len();
+    let mut index = Index::new(metric, d).unwrap();
+    for (i, v) in data.iter().enumerate() {
+        index.insert(i as u64 * 7, v).unwrap();
+    }
+    let exact = SearchParams {
+        use_codes: false,
+        ..Default::default()
+    };
+    let want: Vec<Vec<Hit>> = queries
+        .iter()
+        .map(|q| index.search_with(q, 10, Filter::All, &exact).unwrap())
+        .collect();
+    index.build_codes();
+    for min_candidates in [1, 16, 64] {
+        let p = SearchParams {
+            min_candidates,
+            ..Default::default()
+        };
+        let mut widened = 0;
+        for (q, want) in queries.iter().zip(&want) {
+            let (got, stats) = index.search_with_stats(q, 10, Filter::All, &p).unwrap();
+            assert!(stats.used_codes);
+            widened += stats.widened as usize;
+            assert_eq!(&got, want);
+        }
+        // On clustered data C = 8k = 80 is too few for some queries, so the
+        // bound's widening is exercised, not just the first candidates.
+        if expect_widening && min_candidates == 1 {
+            assert!(widened > 0, "the widening path never ran");
+        }
+    }
+}
+
+fn skewed(rng: &mut Rng, d: usize) -> Vec<f32> {
+    (0..d)
+        .map(|i| rng.unit().powi(4) * (1.0 + (i % 49) as f32))
+        .collect()
+}
+
+#[test]
+fn codes_rerank_equals_exact_random() {
+    let mut rng = Rng(11);
+    let d = 1176;
+    let data: Vec<Vec<f32>> = (0..1500).map(|_| skewed(&mut rng, d)).collect();
+    let queries: Vec<Vec<f32>> = (0..20).map(|_| skewed(&mut rng, d)).collect();
+    codes_exact_on(&data, &queries, Metric::L1, false);
+    codes_exact_on(&data, &queries, Metric::L2, false);
+}
+
+#[test]
+fn codes_rerank_equals_exact_clustered() {
+    let mut rng = Rng(12);
+    let d = 1176;
+    let centres: Vec<Vec<f32>> = (0..10).map(|_| skewed(&mut rng, d)).collect();
+    let near = |rng: &mut Rng, c: &[f32]| -> Vec<f32> {
+        c.iter()
+            .map(|x| (x + 0.01 * (rng.unit() - 0.5)).max(0.0))
+            .collect()
+    };
+    let data: Vec<Vec<f32>> = (0..1500)
+        .map(|i| near(&mut rng, &centres[i % 10]))
+        .collect();
+    // Queries in the clusters (hard: hundreds of near neighbours) and exact
+    // duplicates of stored vectors (ties at distance 0).
+    let mut queries: Vec<Vec<f32>> = (0..15).map(|i| near(&mut rng, &centres[i % 10])).collect();
+    queries.extend(data.iter().step_by(300).cloned());
+    codes_exact_on(&data, &queries, Metric::L1, true);
+    codes_exact_on(&data, &queries, Metric::L2, true);
+}
+
+#[test]
+fn ties_break_by_id() {
+    let mut index = Index::new(Metric::L1, 3).unwrap();
+    for id in [9u64, 3, 5, 1] {
+        index.insert(id, &[1.0, 2.0, 3.0]).unwrap();
+    }
+    index.insert(4, &[0.0, 0.0, 0.0]).unwrap();
+    let hits = index.search(&[1.0, 2.0, 3.0], 10, Filter::All).unwrap();
+    let ids: Vec<u64> = hits.iter().map(|h| h.id).collect();
+    assert_eq!(ids, vec![1, 3, 5, 9, 4]);
+    assert_eq!(hits[4].distance, 6.0);
+}
+
+#[test]
+fn bad_input_is_a_typed_error() {
+    assert_eq!(
+        Index::new(Metric::L1, 0).unwrap_err(),
+        IndexError::ZeroDimension
+    );
+    assert!(matches!(
+        Index::new(Metric::L1, 1 << 20),
+        Err(IndexError::DimensionTooLarge { .. })
+    ));
+    let mut index = Index::new(Metric::L2, 4).unwrap();
+    let e = index.insert(1, &[1.0, 2.0, 3.0]).unwrap_err();
+    assert_eq!(
+        e,
+        IndexError::DimensionMismatch {
+            expected: 4,
+            got: 3
+        }
+    );
+    assert_eq!(e.code(), "index.dimension_mismatch");
+    assert_eq!(
+        index.insert(1, &[1.0, f32::NAN, 0.0, 0.0]).unwrap_err(),
+        IndexError::NonFinite { position: 1 }
+    );
+    assert!(index.is_empty());
+    // Empty index and k = 0 are fine.
+    assert!(index.search(&[0.0; 4], 5, Filter::All).unwrap().is_empty());
+    index.insert(1, &[0.0; 4]).unwrap();
+    assert!(index.search(&[0.0; 4], 0, Filter::All).unwrap().is_empty());
+    assert!(matches!(
+        index.search(&[0.0; 5], 1, Filter::All),
+        Err(IndexError::DimensionMismatch { .. })
+    ));
+    assert!(matches!(
+        index.search(&[f32::INFINITY, 0.0, 0.0, 0.0], 1, Filter::All),
+        Err(IndexError::NonFinite { position: 0 })
+    ));
+    assert!(Metric::L1.distance(&[1.0], &[1.0, 2.0]).is_err());
+}
+
+#[test]
+fn l2_is_euclidean() {
+    let mut index = Index::new(Metric::L2, 2).unwrap();
+    index.insert(1, &[3.0, 4.0]).unwrap();
+    index.insert(2, &[1.0, 1.0]).unwrap();
+    let hits = index.search(&[0.0, 0.0], 2, Filter::All).unwrap();
+    assert_eq!(hits[0].id, 2);
+    assert!((hits[0].distance - 2f32.sqrt()).abs() < 1e-6);
+    assert_eq!(hits[1].distance, 5.0);
+}
+
+/// Codes fitted on an empty index (a poor fit: every later vector is
+/// clamped) still give the exact result; only the speed suffers.
+#[test]
+fn codes_fitted_before_inserts_stay_exact() {
+    let mut rng = Rng(21);
+    let d = 50;
+    let mut index = Index::new(Metric::L1, d).unwrap();
+    index.build_codes();
+    assert!(index.has_codes());
+    let mut model = BTreeMap::new();
+    for id in 0..400u64 {
+        let v: Vec<f32> = rng.vector(d).iter().map(|x| x * 300.0 - 100.0).collect();
+        index.insert(id, &v).unwrap();
+        model.insert(id, (0, v));
+    }
+    for _ in 0..5 {
+        let q: Vec<f32> = rng.vector(d).iter().map(|x| x * 300.0 - 100.0).collect();
+        let want = reference(&model, Metric::L1, &q, 10, Filter::All);
+        let got: Vec<(u64, f32)> = index
+            .search(&q, 10, Filter::All)
+            .unwrap()
+            .iter()
+            .map(|h| (h.id, h.distance))
+            .collect();
+        assert_eq!(got, want);
+    }
+    index.drop_codes();
+    assert!(!index.has_codes());
+}
