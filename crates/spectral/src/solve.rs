@@ -352,10 +352,13 @@ pub fn solve_eigen(
         block.max(8)
     };
     let nev = k + guard;
+    // 1.625·nev (344 at k = 200): measured 10–15% faster than 2·nev at 10k
+    // and 42k vertices and equal at 28k and 100k (fewer Gram–Schmidt flops
+    // per restart outweigh the extra restarts).
     let mut max_basis = if opts.max_basis > 0 {
         opts.max_basis
     } else {
-        (2 * nev).max(nev + 4 * block)
+        (nev + 5 * nev / 8).max(nev + 4 * block)
     };
     max_basis = max_basis.div_ceil(block) * block;
     let use_dense = match opts.method {
