@@ -85,7 +85,8 @@ pub struct EigenOptions {
     pub max_restarts: usize,
     /// seed of the (deterministic) start block
     pub seed: u64,
-    /// spectrum slices (0 = automatic = 1). With S > 1 the interval [0, c]
+    /// spectrum slices (0 = automatic: 2 with two or more threads when
+    /// k ≥ 100 and n ≥ 5000, else 1). With S > 1 the interval [0, c]
     /// holding the k smallest eigenvalues is cut into S parts (cuts and
     /// exact counts from LDLᵀ inertia), each part is found by its own
     /// shift-invert Krylov run (interior shifts factor L − σM by unpivoted
@@ -93,7 +94,8 @@ pub struct EigenOptions {
     /// M-orthonormal; with threads > 1 the slices run concurrently.
     /// Measured on 10k-vertex meshes: interior slices converge about twice
     /// slower per wanted pair (both ends of their spectrum are wanted), so
-    /// 2–3 slices were not faster than one shift; kept as an option.
+    /// on one thread 2–3 slices are not faster than one shift; with two
+    /// threads two concurrent slices are.
     pub slices: usize,
     /// extra pairs computed beyond k (0 = automatic: max(block, 8)): they
     /// place the inertia shift in a gap and keep the k-th pair away from
@@ -395,7 +397,11 @@ pub fn solve_eigen(
         };
         rep.solve_s = t.elapsed().as_secs_f64();
     } else if let Some(f) = {
+        // Automatic: with two or more threads, two slices run concurrently
+        // (measured: 1.3× faster than one shift with both threads at 10k
+        // vertices, 1.2× at 100k); one thread keeps the single shift.
         let slices = match opts.slices {
+            0 if threads >= 2 && k >= 100 && n >= 5000 => 2,
             0 => 1,
             s => s,
         };
