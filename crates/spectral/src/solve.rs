@@ -425,18 +425,8 @@ pub fn solve_eigen(
         let chol = pencil.cholesky(sigma, par)?;
         rep.factor_s = t.elapsed().as_secs_f64();
         let t = Instant::now();
-        let mut op = |x: MatRef<'_, f64>, mut w: MatMut<'_, f64>| {
-            for j in 0..x.ncols() {
-                for i in 0..n {
-                    w[(i, j)] = sqrt_m[i] * x[(i, j)];
-                }
-            }
-            chol.solve_in_place(w.rb_mut(), threads);
-            for j in 0..x.ncols() {
-                for i in 0..n {
-                    w[(i, j)] *= sqrt_m[i];
-                }
-            }
+        let mut op = |x: MatRef<'_, f64>, w: MatMut<'_, f64>| {
+            apply_shift_invert(x, w, &sqrt_m, |w| chol.solve_in_place(w, threads));
         };
         let kopts = KrylovOptions {
             nev,
@@ -715,18 +705,8 @@ fn solve_sliced(
                 None => return Ok(None),
             }
         };
-        let mut op = |x: MatRef<'_, f64>, mut w: MatMut<'_, f64>| {
-            for j in 0..x.ncols() {
-                for i in 0..n {
-                    w[(i, j)] = sqrt_m[i] * x[(i, j)];
-                }
-            }
-            factor.solve_in_place(w.rb_mut(), thr);
-            for j in 0..x.ncols() {
-                for i in 0..n {
-                    w[(i, j)] *= sqrt_m[i];
-                }
-            }
+        let mut op = |x: MatRef<'_, f64>, w: MatMut<'_, f64>| {
+            apply_shift_invert(x, w, sqrt_m, |w| factor.solve_in_place(w, thr));
         };
         let nev = want + guard;
         let max_basis = if opts.max_basis > 0 {
@@ -895,4 +875,25 @@ fn product(a: faer::MatRef<'_, f64>, b: faer::MatRef<'_, f64>, par: faer::Par) -
     let mut out = Mat::<f64>::zeros(a.nrows(), b.ncols());
     faer::linalg::matmul::matmul(out.as_mut(), faer::Accum::Replace, a, b, 1.0, par);
     out
+}
+
+/// W = M^½ (L − σM)⁻¹ M^½ X, the symmetric shift-invert operator; `solve`
+/// applies (L − σM)⁻¹ in place. X and W are #active by b.
+fn apply_shift_invert(
+    x: MatRef<'_, f64>,
+    mut w: MatMut<'_, f64>,
+    sqrt_m: &[f64],
+    solve: impl FnOnce(MatMut<'_, f64>),
+) {
+    for j in 0..x.ncols() {
+        for (i, &s) in sqrt_m.iter().enumerate() {
+            w[(i, j)] = s * x[(i, j)];
+        }
+    }
+    solve(w.rb_mut());
+    for j in 0..x.ncols() {
+        for (i, &s) in sqrt_m.iter().enumerate() {
+            w[(i, j)] *= s;
+        }
+    }
 }
