@@ -219,6 +219,21 @@ pub struct SolveReport {
     pub truncated_by_k_max: bool,
 }
 
+impl SolveReport {
+    /// Adds one Krylov run's counts and timings.
+    fn add_krylov_run(&mut self, res: &crate::lanczos::KrylovResult) {
+        self.iterations += res.restarts;
+        self.solves += res.applications;
+        self.solve_op_s += res.op_s;
+        self.solve_orth_s += res.orth_s;
+        self.solve_qr_s += res.qr_s;
+        self.solve_rr_s += res.rr_s;
+        self.solve_restart_s += res.restart_s;
+        self.reprojections += res.reprojections;
+        self.krylov_runs += 1;
+    }
+}
+
 fn sigma_for(
     shift: Shift,
     lower: &faer::sparse::SparseColMat<usize, f64>,
@@ -438,15 +453,7 @@ pub fn solve_eigen(
             par,
         };
         let res = block_krylov_schur(n, &mut op, None, &kopts)?;
-        rep.iterations += res.restarts;
-        rep.solves += res.applications;
-        rep.solve_op_s += res.op_s;
-        rep.solve_orth_s += res.orth_s;
-        rep.solve_qr_s += res.qr_s;
-        rep.solve_rr_s += res.rr_s;
-        rep.solve_restart_s += res.restart_s;
-        rep.reprojections += res.reprojections;
-        rep.krylov_runs = 1;
+        rep.add_krylov_run(&res);
         if !res.converged {
             return Err(SpectralError::NoConvergence(format!(
                 "{} of {} Ritz pairs converged after {} restarts",
@@ -771,15 +778,7 @@ fn solve_sliced(
         let Some((l, y, res)) = r? else {
             return Ok(None);
         };
-        rep.iterations += res.restarts;
-        rep.solves += res.applications;
-        rep.solve_op_s += res.op_s;
-        rep.solve_orth_s += res.orth_s;
-        rep.solve_qr_s += res.qr_s;
-        rep.solve_rr_s += res.rr_s;
-        rep.solve_restart_s += res.restart_s;
-        rep.reprojections += res.reprojections;
-        rep.krylov_runs += 1;
+        rep.add_krylov_run(&res);
         lambda.extend(l);
         ys.push(y);
     }
