@@ -11,7 +11,9 @@ use crate::{PointSet, Spectrum};
 
 /// Which signature, with its parameters.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(tag = "kind", rename_all = "snake_case")]
+// Externally tagged (`{"hks": {…}}`): the store's binary encoding (postcard)
+// cannot decode internally tagged enums, which need a self-describing format.
+#[serde(rename_all = "snake_case")]
 pub enum SignatureParams {
     /// Heat kernel signature (eq. 3–4), the paper's.
     Hks(HksParams),

@@ -122,6 +122,52 @@ pub fn rectangle(a: f64, b: f64, nx: usize, ny: usize) -> Mesh {
     Mesh { vertices, faces }
 }
 
+/// A capsule: the icosphere of radius `radius` cut at its equator and pulled
+/// apart along z by `length` (the middle band stretches into the cylinder).
+pub fn capsule(radius: f64, length: f64, subdivisions: u32) -> Mesh {
+    let mut m = icosphere(1.0, subdivisions);
+    for p in &mut m.vertices {
+        let z = p[2];
+        *p = [
+            p[0] * radius,
+            p[1] * radius,
+            z * radius + z.signum() * length / 2.0,
+        ];
+    }
+    m
+}
+
+/// An ellipsoid with semi-axes `a`, `b`, `c` (a scaled icosphere).
+pub fn ellipsoid(a: f64, b: f64, c: f64, subdivisions: u32) -> Mesh {
+    let mut m = icosphere(1.0, subdivisions);
+    for p in &mut m.vertices {
+        *p = [p[0] * a, p[1] * b, p[2] * c];
+    }
+    m
+}
+
+/// Bends a shape that extends along z around the axis x = `radius`, y: the
+/// z axis becomes an arc of that radius (lengths along it are kept; a
+/// near-isometric "pose" of a slender shape). `radius` = ∞ leaves it alone.
+pub fn bent(mesh: &Mesh, radius: f64) -> Mesh {
+    let vertices = mesh
+        .vertices
+        .iter()
+        .map(|&[x, y, z]| {
+            if !radius.is_finite() {
+                return [x, y, z];
+            }
+            let phi = z / radius;
+            let r = radius - x;
+            [radius - r * phi.cos(), y, r * phi.sin()]
+        })
+        .collect();
+    Mesh {
+        vertices,
+        faces: mesh.faces.clone(),
+    }
+}
+
 /// Applies `p ↦ R·p·scale + t` to every vertex (`rotation` row-major).
 pub fn transformed(
     mesh: &Mesh,

@@ -1,0 +1,67 @@
+//! # heatseek-ingest
+//!
+//! The engine between the numeric crates and the HTTP layer:
+//!
+//! - [`pipeline`]: one model from bytes to its per-shape record (pure
+//!   computation: mesh → Laplacian → eigenbasis → HKS → summary, Shape DNA,
+//!   BoF/SS-BoF);
+//! - [`Library`]: the store and the in-memory indexes (search, commit,
+//!   delete, the atomic vocabulary switch);
+//! - [`Worker`]: threads that run the persisted task queue.
+
+pub mod library;
+pub mod pipeline;
+pub mod worker;
+
+pub use library::{Library, LibraryError, LibraryStats, Match, Method, QueryVectors, SearchResult};
+pub use pipeline::{process, reencode, PipelineParams, Processed};
+pub use worker::{Listener, Worker, WorkerConfig};
+
+/// Why the pipeline could not make a record of a model.
+#[derive(Debug, thiserror::Error)]
+pub enum PipelineError {
+    #[error(transparent)]
+    Mesh(#[from] heatseek_mesh::MeshError),
+    #[error(
+        "the mesh has {vertices} vertices; at least {need} are needed for its spectrum \
+         (Shape DNA and the heat kernel signatures need that many eigenpairs)"
+    )]
+    TooSmall { vertices: usize, need: usize },
+    #[error("eigen solve failed: {0}")]
+    Spectral(#[from] heatseek_spectral::SpectralError),
+    #[error("descriptor: {0}")]
+    Descriptor(#[from] heatseek_descriptor::DescriptorError),
+}
+
+impl PipelineError {
+    /// A stable machine-readable code.
+    pub fn code(&self) -> &'static str {
+        match self {
+            PipelineError::Mesh(e) => e.code(),
+            PipelineError::TooSmall { .. } => "mesh_too_small",
+            PipelineError::Spectral(_) => "eigen_failed",
+            PipelineError::Descriptor(_) => "descriptor_failed",
+        }
+    }
+
+    /// Whether the model itself is at fault (as opposed to the server).
+    pub fn is_input_error(&self) -> bool {
+        match self {
+            PipelineError::Mesh(e) => e.code() != "io_error",
+            PipelineError::TooSmall { .. } | PipelineError::Spectral(_) => true,
+            PipelineError::Descriptor(_) => true,
+        }
+    }
+}
+
+/// A stable machine-readable code of a library error.
+pub fn error_code(e: &LibraryError) -> &'static str {
+    match e {
+        LibraryError::NoVocabulary(_) => "no_vocabulary",
+        LibraryError::ShapeNotFound(_) => "shape_not_found",
+        LibraryError::Store(_) => "store_error",
+        LibraryError::Index(e) => e.code(),
+        LibraryError::Pipeline(e) => e.code(),
+        LibraryError::Training(_) => "training_failed",
+    }
+}

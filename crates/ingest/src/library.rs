@@ -1,0 +1,703 @@
+//! The library: the store plus the in-memory indexes searches answer from.
+//!
+//! One [`Snapshot`] (vocabulary, BoF/SS-BoF/Shape DNA indexes, names) sits
+//! behind a read–write lock: a search holds the read side for its whole scan,
+//! so it sees one vocabulary version; writers (ingest commits, deletes, the
+//! vocabulary switch) are serialized by a separate writer mutex and take the
+//! write side only for the in-memory update, after the store has
+//! acknowledged. A retrain trains and re-encodes without either lock, then
+//! switches in one short critical section (see [`Library::retrain`]).
+
+use std::collections::{HashMap, HashSet};
+use std::sync::{Arc, Mutex, RwLock};
+use std::time::Instant;
+
+use heatseek_descriptor::{Vocabulary, VocabularyParams};
+use heatseek_index::{Filter, Index, Metric, SearchParams};
+use heatseek_store::{
+    now_ms, Encoding, IngestedShape, RetrainTask, ShapeId, ShapeRecord, Store, Task, TaskKind,
+    VocabularyRecord, VocabularyVersion,
+};
+use serde::{Deserialize, Serialize};
+
+use crate::pipeline::{reencode, PipelineParams, Processed};
+use crate::PipelineError;
+
+/// How shapes are compared.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// Spatially-sensitive bag of features, L1 (eq. 8–9).
+    #[default]
+    Ssbof,
+    /// Bag of features, L1 (eq. 6–7).
+    Bof,
+    /// The first eigenvalues, L2 (the paper's baseline).
+    Shapedna,
+}
+
+impl Method {
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Ssbof => "ssbof",
+            Method::Bof => "bof",
+            Method::Shapedna => "shapedna",
+        }
+    }
+
+    pub fn needs_vocabulary(self) -> bool {
+        !matches!(self, Method::Shapedna)
+    }
+}
+
+impl std::str::FromStr for Method {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Method, String> {
+        match s.to_ascii_lowercase().as_str() {
+            "ssbof" | "ss-bof" => Ok(Method::Ssbof),
+            "bof" => Ok(Method::Bof),
+            "shapedna" | "shape-dna" | "dna" => Ok(Method::Shapedna),
+            other => Err(format!(
+                "unknown method `{other}` (expected ssbof, bof or shapedna)"
+            )),
+        }
+    }
+}
+
+/// One ranked result.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Match {
+    pub id: ShapeId,
+    pub name: String,
+    pub distance: f32,
+    pub rank: usize,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SearchResult {
+    pub matches: Vec<Match>,
+    pub method: Method,
+    /// The vocabulary version the BoF/SS-BoF distances were computed under.
+    pub vocabulary: Option<VocabularyVersion>,
+}
+
+/// Why a search or write could not be done.
+#[derive(Debug, thiserror::Error)]
+pub enum LibraryError {
+    #[error(
+        "no vocabulary has been trained yet, so `{0}` cannot be used: train one with \
+         POST /vocabulary/retrain (or `heatseek ingest` of a library), or search with method=shapedna"
+    )]
+    NoVocabulary(&'static str),
+    #[error("shape {0} not found")]
+    ShapeNotFound(ShapeId),
+    #[error("store: {0}")]
+    Store(#[from] heatseek_store::StoreError),
+    #[error("index: {0}")]
+    Index(#[from] heatseek_index::IndexError),
+    #[error(transparent)]
+    Pipeline(#[from] PipelineError),
+    #[error("cannot train a vocabulary: {0}")]
+    Training(String),
+}
+
+struct Entry {
+    name: Arc<str>,
+    tag: u32,
+}
+
+/// What searches read: one consistent version of everything.
+struct Snapshot {
+    vocabulary: Option<Arc<VocabularyRecord>>,
+    bof: Option<Index>,
+    ssbof: Option<Index>,
+    dna: Index,
+    shapes: HashMap<ShapeId, Entry>,
+    /// Collection name → index tag (0 = no collection).
+    collections: HashMap<String, u32>,
+}
+
+/// Libraries this large get the SS-BoF index's 8-bit codes (exact
+/// pre-filter); below it the plain scan is already fast.
+const CODES_FROM: usize = 20_000;
+
+impl Snapshot {
+    fn tag_for(&mut self, collection: Option<&str>) -> u32 {
+        match collection {
+            None => 0,
+            Some(c) => {
+                let next = self.collections.len() as u32 + 1;
+                *self.collections.entry(c.to_string()).or_insert(next)
+            }
+        }
+    }
+
+    fn insert_encoding(&mut self, id: ShapeId, tag: u32, e: &Encoding) -> Result<(), LibraryError> {
+        if let (Some(bof), Some(ssbof)) = (&mut self.bof, &mut self.ssbof) {
+            bof.insert_tagged(id, tag, &e.bof)?;
+            ssbof.insert_tagged(id, tag, &e.ssbof)?;
+        }
+        Ok(())
+    }
+}
+
+fn encoding_indexes(words: usize, capacity: usize) -> Result<(Index, Index), LibraryError> {
+    Ok((
+        Index::with_capacity(Metric::L1, words, capacity)?,
+        Index::with_capacity(Metric::L1, words * (words + 1) / 2, capacity)?,
+    ))
+}
+
+/// What a query model is compared by.
+#[derive(Debug, Clone)]
+pub struct QueryVectors {
+    pub vocabulary: Option<VocabularyVersion>,
+    pub encoding: Option<Encoding>,
+    pub shape_dna: Vec<f32>,
+}
+
+/// Figures of the loaded library.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct LibraryStats {
+    pub shapes: usize,
+    pub vocabulary: Option<VocabularyVersion>,
+    pub index_bytes: usize,
+    pub load_ms: f64,
+}
+
+pub struct Library {
+    store: Arc<dyn Store>,
+    params: PipelineParams,
+    vocabulary_params: VocabularyParams,
+    state: RwLock<Snapshot>,
+    writer: Mutex<()>,
+    load_ms: f64,
+}
+
+impl Library {
+    /// Loads the indexes from the store. Encodings left by a retrain that did
+    /// not switch (a crash) are removed; shapes without an encoding under the
+    /// current vocabulary (none, unless a crash interrupted a write) are
+    /// re-encoded from their summaries.
+    pub fn open(
+        store: Arc<dyn Store>,
+        params: PipelineParams,
+        vocabulary_params: VocabularyParams,
+    ) -> Result<Library, LibraryError> {
+        let start = Instant::now();
+        let current = store.current_vocabulary()?;
+        store.retain_encodings(current)?;
+        let vocabulary = match current {
+            Some(v) => Some(Arc::new(store.vocabulary(v)?.ok_or_else(|| {
+                heatseek_store::StoreError::Corrupt(format!("current vocabulary {v} is missing"))
+            })?)),
+            None => None,
+        };
+        let count = store.shape_count()?;
+        let mut snap = Snapshot {
+            vocabulary: vocabulary.clone(),
+            bof: None,
+            ssbof: None,
+            dna: Index::with_capacity(Metric::L2, params.shape_dna, count)?,
+            shapes: HashMap::with_capacity(count),
+            collections: HashMap::new(),
+        };
+        if let Some(v) = &vocabulary {
+            let (bof, ssbof) = encoding_indexes(v.vocabulary.words(), count)?;
+            snap.bof = Some(bof);
+            snap.ssbof = Some(ssbof);
+        }
+        let mut records = Vec::new();
+        store.scan_shapes(&mut |r: ShapeRecord| {
+            records.push((r.id, r.name, r.collection, r.shape_dna));
+            Ok(())
+        })?;
+        for (id, name, collection, dna) in records {
+            let tag = snap.tag_for(collection.as_deref());
+            snap.dna.insert_tagged(id, tag, &dna)?;
+            snap.shapes.insert(
+                id,
+                Entry {
+                    name: name.into(),
+                    tag,
+                },
+            );
+        }
+        if let Some(v) = &vocabulary {
+            let mut encoded = Vec::with_capacity(count);
+            store.scan_encodings(v.version, &mut |id, e| {
+                encoded.push((id, e));
+                Ok(())
+            })?;
+            let mut seen = HashSet::with_capacity(encoded.len());
+            for (id, e) in encoded {
+                if let Some(tag) = snap.shapes.get(&id).map(|s| s.tag) {
+                    snap.insert_encoding(id, tag, &e)?;
+                    seen.insert(id);
+                }
+            }
+            let missing: Vec<ShapeId> = snap
+                .shapes
+                .keys()
+                .filter(|id| !seen.contains(id))
+                .copied()
+                .collect();
+            let mut batch = Vec::new();
+            for id in missing {
+                if let Some(summary) = store.summary(id)? {
+                    let e = reencode(&summary, &v.vocabulary, v.ssbof_time)?;
+                    let tag = snap.shapes[&id].tag;
+                    snap.insert_encoding(id, tag, &e)?;
+                    batch.push((id, e));
+                }
+            }
+            if !batch.is_empty() {
+                store.put_encodings(v.version, &batch)?;
+                store.flush()?;
+            }
+            if let Some(ss) = &mut snap.ssbof {
+                if ss.len() >= CODES_FROM {
+                    ss.build_codes();
+                }
+            }
+        }
+        Ok(Library {
+            store,
+            params,
+            vocabulary_params,
+            state: RwLock::new(snap),
+            writer: Mutex::new(()),
+            load_ms: start.elapsed().as_secs_f64() * 1e3,
+        })
+    }
+
+    pub fn store(&self) -> &Arc<dyn Store> {
+        &self.store
+    }
+
+    pub fn params(&self) -> &PipelineParams {
+        &self.params
+    }
+
+    fn read(&self) -> std::sync::RwLockReadGuard<'_, Snapshot> {
+        self.state.read().unwrap_or_else(|e| e.into_inner())
+    }
+
+    fn write(&self) -> std::sync::RwLockWriteGuard<'_, Snapshot> {
+        self.state.write().unwrap_or_else(|e| e.into_inner())
+    }
+
+    fn lock_writer(&self) -> std::sync::MutexGuard<'_, ()> {
+        self.writer.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    pub fn stats(&self) -> LibraryStats {
+        let s = self.read();
+        LibraryStats {
+            shapes: s.shapes.len(),
+            vocabulary: s.vocabulary.as_ref().map(|v| v.version),
+            index_bytes: s.dna.memory_bytes()
+                + s.bof.as_ref().map_or(0, Index::memory_bytes)
+                + s.ssbof.as_ref().map_or(0, Index::memory_bytes),
+            load_ms: self.load_ms,
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.read().shapes.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    pub fn contains(&self, id: ShapeId) -> bool {
+        self.read().shapes.contains_key(&id)
+    }
+
+    /// The current vocabulary.
+    pub fn vocabulary(&self) -> Option<Arc<VocabularyRecord>> {
+        self.read().vocabulary.clone()
+    }
+
+    /// The vector a method compares for a stored shape, as the index holds it.
+    pub fn vector(&self, id: ShapeId, method: Method) -> Option<Vec<f32>> {
+        let s = self.read();
+        let index = match method {
+            Method::Shapedna => Some(&s.dna),
+            Method::Bof => s.bof.as_ref(),
+            Method::Ssbof => s.ssbof.as_ref(),
+        }?;
+        index.get(id).map(<[f32]>::to_vec)
+    }
+
+    /// Stored ids in the index (in no particular order).
+    pub fn ids(&self) -> Vec<ShapeId> {
+        self.read().shapes.keys().copied().collect()
+    }
+
+    /// The query vectors of a processed model under the current vocabulary.
+    pub fn query_vectors(&self, processed: &Processed) -> Result<QueryVectors, LibraryError> {
+        let vocabulary = self.vocabulary();
+        let encoding = match &vocabulary {
+            Some(v) => Some(processed.encode(&v.vocabulary, v.ssbof_time)?),
+            None => None,
+        };
+        Ok(QueryVectors {
+            vocabulary: vocabulary.map(|v| v.version),
+            encoding,
+            shape_dna: processed.shape_dna.clone(),
+        })
+    }
+
+    /// Top-`k` of the library for a query; `collection` restricts it to one
+    /// collection. If the vocabulary switched since `query` was encoded,
+    /// `reencode` is asked for vectors under the new one.
+    pub fn search(
+        &self,
+        query: &QueryVectors,
+        method: Method,
+        k: usize,
+        collection: Option<&str>,
+        exclude: Option<ShapeId>,
+        reencode_query: &dyn Fn(&Vocabulary, f64) -> Result<Encoding, LibraryError>,
+    ) -> Result<SearchResult, LibraryError> {
+        let s = self.read();
+        let version = s.vocabulary.as_ref().map(|v| v.version);
+        let fresh;
+        let encoding = if method.needs_vocabulary() {
+            let Some(v) = &s.vocabulary else {
+                return Err(LibraryError::NoVocabulary(method.name()));
+            };
+            match (&query.encoding, query.vocabulary) {
+                (Some(e), Some(qv)) if qv == v.version => Some(e),
+                _ => {
+                    fresh = reencode_query(&v.vocabulary, v.ssbof_time)?;
+                    Some(&fresh)
+                }
+            }
+        } else {
+            None
+        };
+        let (index, vector) = match method {
+            Method::Shapedna => (&s.dna, query.shape_dna.as_slice()),
+            Method::Bof => (
+                s.bof.as_ref().expect("with vocabulary"),
+                &encoding.unwrap().bof[..],
+            ),
+            Method::Ssbof => (
+                s.ssbof.as_ref().expect("with vocabulary"),
+                &encoding.unwrap().ssbof[..],
+            ),
+        };
+        let filter = match collection {
+            None => Filter::All,
+            Some(c) => match s.collections.get(c) {
+                Some(&t) => Filter::Tag(t),
+                None => {
+                    return Ok(SearchResult {
+                        matches: Vec::new(),
+                        method,
+                        vocabulary: version,
+                    })
+                }
+            },
+        };
+        let want = k
+            .saturating_add(exclude.is_some() as usize)
+            .min(index.len());
+        let hits = index.search_with(vector, want, filter, &SearchParams::default())?;
+        let mut matches = Vec::with_capacity(hits.len());
+        for h in hits {
+            if Some(h.id) == exclude {
+                continue;
+            }
+            if matches.len() == k {
+                break;
+            }
+            matches.push(Match {
+                id: h.id,
+                name: s
+                    .shapes
+                    .get(&h.id)
+                    .map_or_else(String::new, |e| e.name.to_string()),
+                distance: h.distance,
+                rank: matches.len() + 1,
+            });
+        }
+        Ok(SearchResult {
+            matches,
+            method,
+            vocabulary: version,
+        })
+    }
+
+    /// Shapes similar to stored shape `id` (itself excluded).
+    pub fn similar(
+        &self,
+        id: ShapeId,
+        method: Method,
+        k: usize,
+        collection: Option<&str>,
+    ) -> Result<SearchResult, LibraryError> {
+        // Read the stored vectors and search under one read lock, so that a
+        // vocabulary switch cannot come between them.
+        let s = self.read();
+        if !s.shapes.contains_key(&id) {
+            return Err(LibraryError::ShapeNotFound(id));
+        }
+        let version = s.vocabulary.as_ref().map(|v| v.version);
+        let get = |i: Option<&Index>| i.and_then(|i| i.get(id)).map(<[f32]>::to_vec);
+        let query = QueryVectors {
+            vocabulary: version,
+            encoding: match (get(s.bof.as_ref()), get(s.ssbof.as_ref())) {
+                (Some(bof), Some(ssbof)) => Some(Encoding { bof, ssbof }),
+                _ => None,
+            },
+            shape_dna: get(Some(&s.dna)).unwrap_or_default(),
+        };
+        drop(s);
+        let store = self.store.clone();
+        self.search(&query, method, k, collection, Some(id), &|v, t| {
+            let summary = store.summary(id)?.ok_or(LibraryError::ShapeNotFound(id))?;
+            Ok(reencode(&summary, v, t)?)
+        })
+    }
+
+    /// Stores the result of an ingest task and adds it to the indexes. The
+    /// encoding is made (exactly, from `processed`) under the vocabulary
+    /// current at commit time, so a switch during processing cannot leave
+    /// the shape under an old version.
+    pub fn commit(&self, task: &Task, processed: &Processed) -> Result<ShapeRecord, LibraryError> {
+        let TaskKind::Ingest(ingest) = &task.kind else {
+            return Err(LibraryError::Training("not an ingest task".into()));
+        };
+        let record = ShapeRecord {
+            id: ingest.shape,
+            name: ingest.name.clone(),
+            file_name: ingest.file_name.clone(),
+            format: processed.format.name().to_string(),
+            content_hash: ingest.upload.clone(),
+            upload_bytes: ingest.upload_bytes,
+            upload_kept: ingest.keep_upload,
+            created_ms: now_ms(),
+            collection: ingest.collection.clone(),
+            stats: processed.stats.clone(),
+            repair: processed.repair.clone(),
+            spectrum: processed.spectrum_info.clone(),
+            shape_dna: processed.shape_dna.clone(),
+        };
+        let _w = self.lock_writer();
+        let vocabulary = self.vocabulary();
+        let encoding = match &vocabulary {
+            Some(v) => Some((v.version, processed.encode(&v.vocabulary, v.ssbof_time)?)),
+            None => None,
+        };
+        let shape = IngestedShape {
+            record: record.clone(),
+            summary: processed.summary.clone(),
+            encoding,
+        };
+        self.store.finish_ingest(task, Some(&shape))?;
+        let mut s = self.write();
+        let tag = s.tag_for(record.collection.as_deref());
+        s.dna.insert_tagged(record.id, tag, &record.shape_dna)?;
+        if let Some((_, e)) = &shape.encoding {
+            s.insert_encoding(record.id, tag, e)?;
+        }
+        s.shapes.insert(
+            record.id,
+            Entry {
+                name: record.name.as_str().into(),
+                tag,
+            },
+        );
+        Ok(record)
+    }
+
+    /// Removes a shape from the store and the indexes.
+    pub fn delete(&self, id: ShapeId) -> Result<Option<ShapeRecord>, LibraryError> {
+        let _w = self.lock_writer();
+        let removed = self.store.delete_shape(id)?;
+        let mut s = self.write();
+        s.shapes.remove(&id);
+        s.dna.remove(id);
+        if let Some(i) = &mut s.bof {
+            i.remove(id);
+        }
+        if let Some(i) = &mut s.ssbof {
+            i.remove(id);
+        }
+        Ok(removed)
+    }
+
+    /// Trains a new vocabulary from the stored summaries, re-encodes every
+    /// shape under it and switches atomically:
+    ///
+    /// 1. train (no lock: searches and ingests go on under the old version);
+    /// 2. write the vocabulary record and every shape's encoding under the
+    ///    new version beside the old ones (no lock);
+    /// 3. under the writer lock: encode shapes committed meanwhile, drop
+    ///    shapes deleted meanwhile, make the version current in the store (one
+    ///    acknowledged write), then swap the in-memory snapshot.
+    ///
+    /// A crash before step 3's store write leaves the old version current;
+    /// the next [`Library::open`] removes the orphaned encodings.
+    pub fn retrain(&self, request: &RetrainTask) -> Result<Arc<VocabularyRecord>, LibraryError> {
+        self.retrain_with_hook(request, &mut |_| {})
+    }
+
+    /// [`Library::retrain`] with a hook called at each step ("trained",
+    /// "encoded", "switched"), for tests and progress reports.
+    pub fn retrain_with_hook(
+        &self,
+        request: &RetrainTask,
+        hook: &mut dyn FnMut(&str),
+    ) -> Result<Arc<VocabularyRecord>, LibraryError> {
+        let start = Instant::now();
+        let mut params = self.vocabulary_params.clone();
+        if let Some(w) = request.words {
+            params.words = w;
+        }
+        if let Some(n) = request.samples {
+            params.max_samples = n;
+        }
+        if let Some(seed) = request.seed {
+            params.seed = seed;
+        }
+        if params.words < 2 || params.words > 256 {
+            return Err(LibraryError::Training(format!(
+                "a vocabulary needs between 2 and 256 words, not {}",
+                params.words
+            )));
+        }
+        // 1. Pool the summaries' micro-cluster signatures; each shape's
+        // weights sum to 1, so every shape counts the same however finely it
+        // is meshed.
+        let d = self.params.signature.dim();
+        let mut pool = heatseek_descriptor::PointSet::new(d);
+        let mut weights = Vec::new();
+        let mut shapes = 0u64;
+        self.store.scan_summaries(&mut |_, summary| {
+            if summary.signature != self.params.signature {
+                return Ok(());
+            }
+            let (points, w) = summary.training_points();
+            for (i, p) in points.rows().enumerate() {
+                pool.push(p);
+                weights.push(w[i]);
+            }
+            shapes += 1;
+            Ok(())
+        })?;
+        if shapes == 0 {
+            return Err(LibraryError::Training(
+                "the library holds no shapes to train on".into(),
+            ));
+        }
+        let vocabulary = Vocabulary::train(&pool, &weights, self.params.signature.clone(), &params)
+            .map_err(|e| LibraryError::Training(e.to_string()))?;
+        drop(pool);
+        let version = self.store.next_vocabulary_version()?;
+        let record = Arc::new(VocabularyRecord {
+            version,
+            vocabulary,
+            params,
+            ssbof_time: self.params.ssbof_time,
+            trained_on: shapes,
+            created_ms: now_ms(),
+            train_ms: start.elapsed().as_secs_f64() * 1e3,
+        });
+        self.store.put_vocabulary(&record)?;
+        hook("trained");
+
+        // 2. Re-encode every stored shape from its summary.
+        let words = record.vocabulary.words();
+        let (mut bof, mut ssbof) = encoding_indexes(words, self.store.shape_count()?)?;
+        let mut batch = Vec::with_capacity(256);
+        let mut failure = None;
+        self.store.scan_summaries(&mut |id, summary| {
+            match reencode(&summary, &record.vocabulary, record.ssbof_time) {
+                Ok(e) => {
+                    bof.insert(id, &e.bof).ok();
+                    ssbof.insert(id, &e.ssbof).ok();
+                    batch.push((id, e));
+                }
+                Err(e) => failure = Some(e),
+            }
+            if batch.len() == 256 {
+                self.store.put_encodings(version, &batch)?;
+                batch.clear();
+            }
+            Ok(())
+        })?;
+        if let Some(e) = failure {
+            return Err(e.into());
+        }
+        self.store.put_encodings(version, &batch)?;
+        hook("encoded");
+
+        // 3. Catch up with writes made meanwhile and switch.
+        let _w = self.lock_writer();
+        let (present, tags): (Vec<ShapeId>, HashMap<ShapeId, u32>) = {
+            let s = self.read();
+            (
+                s.shapes.keys().copied().collect(),
+                s.shapes.iter().map(|(&id, e)| (id, e.tag)).collect(),
+            )
+        };
+        let mut late = Vec::new();
+        for &id in &present {
+            if !bof.contains(id) {
+                if let Some(summary) = self.store.summary(id)? {
+                    late.push((
+                        id,
+                        reencode(&summary, &record.vocabulary, record.ssbof_time)?,
+                    ));
+                }
+            }
+        }
+        self.store.put_encodings(version, &late)?;
+        for (id, e) in &late {
+            bof.insert(*id, &e.bof)?;
+            ssbof.insert(*id, &e.ssbof)?;
+        }
+        let gone: Vec<ShapeId> = bof
+            .ids()
+            .iter()
+            .filter(|id| !tags.contains_key(id))
+            .copied()
+            .collect();
+        for id in gone {
+            bof.remove(id);
+            ssbof.remove(id);
+        }
+        // Tags follow the collections of the live snapshot.
+        let ids: Vec<ShapeId> = bof.ids().to_vec();
+        for id in ids {
+            let tag = tags[&id];
+            if tag != 0 {
+                let (b, s) = (
+                    bof.get(id).unwrap().to_vec(),
+                    ssbof.get(id).unwrap().to_vec(),
+                );
+                bof.insert_tagged(id, tag, &b)?;
+                ssbof.insert_tagged(id, tag, &s)?;
+            }
+        }
+        if ssbof.len() >= CODES_FROM {
+            ssbof.build_codes();
+        }
+        self.store.set_current_vocabulary(version)?;
+        {
+            let mut s = self.write();
+            s.vocabulary = Some(record.clone());
+            s.bof = Some(bof);
+            s.ssbof = Some(ssbof);
+        }
+        hook("switched");
+        // Old versions' encodings are no longer read.
+        self.store.retain_encodings(Some(version))?;
+        Ok(record)
+    }
+}

@@ -1,0 +1,380 @@
+//! The worker loop over the persisted task queue.
+//!
+//! Tasks live in the store from the moment they are acknowledged; the worker
+//! keeps only their ids in memory. At start it re-queues every unfinished
+//! task (one found `processing` was interrupted by a crash and runs again:
+//! ingestion is idempotent because the shape id was fixed at enqueue time).
+
+use std::collections::VecDeque;
+use std::panic::AssertUnwindSafe;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, Condvar, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use heatseek_mesh::{Format, Input, LoadOptions};
+use heatseek_store::{now_ms, RetrainTask, Stage, Task, TaskError, TaskId, TaskKind, TaskStatus};
+use serde::{Deserialize, Serialize};
+
+use crate::library::{Library, LibraryError};
+use crate::pipeline::process;
+
+/// Settings of the worker (`[worker]` in the configuration).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct WorkerConfig {
+    /// Tasks processed at once (each eigen solve uses the pipeline's threads).
+    pub threads: usize,
+    /// Train the first vocabulary by itself once the library holds this many
+    /// shapes (0: never).
+    pub auto_train_after: usize,
+}
+
+impl Default for WorkerConfig {
+    fn default() -> Self {
+        WorkerConfig {
+            threads: 1,
+            auto_train_after: 20,
+        }
+    }
+}
+
+/// Called with every task the worker finishes.
+pub type Listener = Arc<dyn Fn(&Task) + Send + Sync>;
+
+struct Inner {
+    library: Arc<Library>,
+    mesh: LoadOptions,
+    config: WorkerConfig,
+    queue: Mutex<VecDeque<TaskId>>,
+    ready: Condvar,
+    /// Bumped (under `queue`) whenever a task finishes or the queue drains.
+    progress: Condvar,
+    busy: AtomicUsize,
+    stop: AtomicBool,
+    retrain_pending: AtomicBool,
+    finished: AtomicUsize,
+    listener: Option<Listener>,
+}
+
+/// Background threads processing the task queue.
+pub struct Worker {
+    inner: Arc<Inner>,
+    threads: Mutex<Vec<JoinHandle<()>>>,
+}
+
+impl Worker {
+    /// Re-queues unfinished tasks and starts the threads.
+    pub fn start(
+        library: Arc<Library>,
+        mesh: LoadOptions,
+        config: WorkerConfig,
+        listener: Option<Listener>,
+    ) -> Result<Worker, LibraryError> {
+        let store = library.store().clone();
+        let mut queue = VecDeque::new();
+        let mut retrain_pending = false;
+        for mut task in store.unfinished_tasks()? {
+            if task.status == TaskStatus::Processing {
+                task.status = TaskStatus::Enqueued;
+                store.put_task(&task)?;
+            }
+            retrain_pending |= matches!(task.kind, TaskKind::Retrain(_));
+            queue.push_back(task.id);
+        }
+        let inner = Arc::new(Inner {
+            library,
+            mesh,
+            config: config.clone(),
+            queue: Mutex::new(queue),
+            ready: Condvar::new(),
+            progress: Condvar::new(),
+            busy: AtomicUsize::new(0),
+            stop: AtomicBool::new(false),
+            retrain_pending: AtomicBool::new(retrain_pending),
+            finished: AtomicUsize::new(0),
+            listener,
+        });
+        let threads = (0..config.threads.max(1))
+            .map(|i| {
+                let inner = inner.clone();
+                std::thread::Builder::new()
+                    .name(format!("heatseek-worker-{i}"))
+                    .spawn(move || inner.run())
+                    .expect("spawn worker thread")
+            })
+            .collect();
+        Ok(Worker {
+            inner,
+            threads: Mutex::new(threads),
+        })
+    }
+
+    pub fn library(&self) -> &Arc<Library> {
+        &self.inner.library
+    }
+
+    /// Hands acknowledged tasks to the threads.
+    pub fn submit(&self, tasks: &[TaskId]) {
+        let mut q = self.inner.lock_queue();
+        q.extend(tasks.iter().copied());
+        self.inner.ready.notify_all();
+    }
+
+    /// Tasks waiting (not counting those being processed).
+    pub fn queue_len(&self) -> usize {
+        self.inner.lock_queue().len()
+    }
+
+    /// Tasks being processed now.
+    pub fn busy(&self) -> usize {
+        self.inner.busy.load(Ordering::SeqCst)
+    }
+
+    /// Tasks finished since start.
+    pub fn finished(&self) -> usize {
+        self.inner.finished.load(Ordering::SeqCst)
+    }
+
+    /// Blocks until task `id` is finished or `timeout` passes; returns the
+    /// task as stored.
+    pub fn wait_for(&self, id: TaskId, timeout: Duration) -> Result<Option<Task>, LibraryError> {
+        let deadline = Instant::now() + timeout;
+        let store = self.inner.library.store();
+        let mut q = self.inner.lock_queue();
+        loop {
+            match store.task(id)? {
+                None => return Ok(None),
+                Some(t) if t.status.is_finished() => return Ok(Some(t)),
+                Some(t) => {
+                    let now = Instant::now();
+                    if now >= deadline {
+                        return Ok(Some(t));
+                    }
+                    // Woken by every finished task; the timeout bounds a
+                    // missed wake-up.
+                    let wait = (deadline - now).min(Duration::from_millis(200));
+                    q = self
+                        .inner
+                        .progress
+                        .wait_timeout(q, wait)
+                        .unwrap_or_else(|e| e.into_inner())
+                        .0;
+                }
+            }
+        }
+    }
+
+    /// Blocks until the queue is empty and no task is being processed.
+    pub fn wait_idle(&self) {
+        let mut q = self.inner.lock_queue();
+        while !(q.is_empty() && self.inner.busy.load(Ordering::SeqCst) == 0) {
+            q = self
+                .inner
+                .progress
+                .wait_timeout(q, Duration::from_millis(200))
+                .unwrap_or_else(|e| e.into_inner())
+                .0;
+        }
+    }
+
+    /// Stops taking tasks, lets the ones being processed finish, and joins
+    /// the threads. Tasks still queued stay `enqueued` in the store and run
+    /// at the next start.
+    pub fn shutdown(&self) {
+        self.inner.stop.store(true, Ordering::SeqCst);
+        self.inner.ready.notify_all();
+        let threads = std::mem::take(&mut *self.threads.lock().unwrap_or_else(|e| e.into_inner()));
+        for t in threads {
+            let _ = t.join();
+        }
+    }
+}
+
+impl Drop for Worker {
+    fn drop(&mut self) {
+        self.shutdown();
+    }
+}
+
+impl Inner {
+    fn lock_queue(&self) -> std::sync::MutexGuard<'_, VecDeque<TaskId>> {
+        self.queue.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    fn run(&self) {
+        loop {
+            let id = {
+                let mut q = self.lock_queue();
+                loop {
+                    if self.stop.load(Ordering::SeqCst) {
+                        return;
+                    }
+                    if let Some(id) = q.pop_front() {
+                        self.busy.fetch_add(1, Ordering::SeqCst);
+                        break id;
+                    }
+                    q = self.ready.wait(q).unwrap_or_else(|e| e.into_inner());
+                }
+            };
+            let outcome = std::panic::catch_unwind(AssertUnwindSafe(|| self.run_task(id)));
+            match outcome {
+                Ok(Ok(Some(task))) => {
+                    if let Some(l) = &self.listener {
+                        l(&task);
+                    }
+                }
+                Ok(Ok(None)) => {}
+                Ok(Err(e)) => tracing::error!(task = id, error = %e, "task could not be recorded"),
+                Err(_) => tracing::error!(task = id, "task panicked"),
+            }
+            self.finished.fetch_add(1, Ordering::SeqCst);
+            let _q = self.lock_queue();
+            self.busy.fetch_sub(1, Ordering::SeqCst);
+            self.progress.notify_all();
+        }
+    }
+
+    /// Runs one task to its end and records it; `None` if it is gone or
+    /// already finished.
+    fn run_task(&self, id: TaskId) -> Result<Option<Task>, LibraryError> {
+        let store = self.library.store().clone();
+        let Some(mut task) = store.task(id)? else {
+            return Ok(None);
+        };
+        if task.status.is_finished() {
+            return Ok(None);
+        }
+        task.status = TaskStatus::Processing;
+        task.started_ms = Some(now_ms());
+        task.attempts += 1;
+        store.put_task(&task)?;
+        let start = Instant::now();
+        match task.kind.clone() {
+            TaskKind::Ingest(ingest) => {
+                let result =
+                    std::panic::catch_unwind(AssertUnwindSafe(|| -> Result<_, LibraryError> {
+                        let bytes = store.upload(&ingest.upload)?.ok_or_else(|| {
+                            heatseek_store::StoreError::NotFound(format!(
+                                "upload {}",
+                                ingest.upload
+                            ))
+                        })?;
+                        let format = ingest
+                            .format
+                            .as_deref()
+                            .and_then(|f| f.parse::<Format>().ok());
+                        let input = Input {
+                            bytes: &bytes,
+                            name: ingest.file_name.as_deref().or(Some(ingest.name.as_str())),
+                            format,
+                            folder: None,
+                        };
+                        Ok(process(&input, &self.mesh, self.library.params())?)
+                    }));
+                let processed = match result {
+                    Ok(r) => r,
+                    Err(_) => Err(LibraryError::Training(
+                        "internal error: the pipeline panicked".into(),
+                    )),
+                };
+                match processed {
+                    Ok(p) => {
+                        task.stages = p.stages.clone();
+                        task.status = TaskStatus::Succeeded;
+                        task.finished_ms = Some(now_ms());
+                        let t = Instant::now();
+                        self.library.commit(&task, &p)?;
+                        task.stages.push(Stage {
+                            name: "commit".into(),
+                            ms: t.elapsed().as_secs_f64() * 1e3,
+                        });
+                        tracing::info!(
+                            task = task.id,
+                            shape = ingest.shape,
+                            name = %ingest.name,
+                            vertices = p.stats.vertices,
+                            stages = %stage_line(&task.stages),
+                            total_ms = format!("{:.1}", start.elapsed().as_secs_f64() * 1e3),
+                            "ingested"
+                        );
+                        self.maybe_auto_train(&store)?;
+                    }
+                    Err(e) => {
+                        task.status = TaskStatus::Failed;
+                        task.finished_ms = Some(now_ms());
+                        task.error = Some(error_of(&e));
+                        store.finish_ingest(&task, None)?;
+                        tracing::warn!(task = task.id, name = %ingest.name, error = %e, "ingest failed");
+                    }
+                }
+            }
+            TaskKind::Retrain(request) => {
+                let result = self.library.retrain(&request);
+                self.retrain_pending.store(false, Ordering::SeqCst);
+                task.finished_ms = Some(now_ms());
+                task.stages = vec![Stage {
+                    name: "retrain".into(),
+                    ms: start.elapsed().as_secs_f64() * 1e3,
+                }];
+                match result {
+                    Ok(v) => {
+                        task.status = TaskStatus::Succeeded;
+                        task.vocabulary = Some(v.version);
+                        tracing::info!(
+                            task = task.id,
+                            vocabulary = v.version,
+                            words = v.vocabulary.words(),
+                            shapes = v.trained_on,
+                            ms = format!("{:.1}", start.elapsed().as_secs_f64() * 1e3),
+                            "vocabulary switched"
+                        );
+                    }
+                    Err(e) => {
+                        task.status = TaskStatus::Failed;
+                        task.error = Some(error_of(&e));
+                        tracing::warn!(task = task.id, error = %e, "retrain failed");
+                    }
+                }
+                store.put_task(&task)?;
+            }
+        }
+        Ok(Some(task))
+    }
+
+    fn maybe_auto_train(&self, store: &Arc<dyn heatseek_store::Store>) -> Result<(), LibraryError> {
+        let n = self.config.auto_train_after;
+        if n == 0 || self.library.vocabulary().is_some() || self.library.len() < n {
+            return Ok(());
+        }
+        if self.retrain_pending.swap(true, Ordering::SeqCst) {
+            return Ok(());
+        }
+        let task = store.enqueue_retrain(RetrainTask::default())?;
+        tracing::info!(
+            task = task.id,
+            shapes = self.library.len(),
+            "training the first vocabulary"
+        );
+        let mut q = self.lock_queue();
+        q.push_back(task.id);
+        self.ready.notify_all();
+        Ok(())
+    }
+}
+
+fn stage_line(stages: &[Stage]) -> String {
+    stages
+        .iter()
+        .map(|s| format!("{}={:.1}ms", s.name, s.ms))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// The stable code and message of a failed task.
+pub fn error_of(e: &LibraryError) -> TaskError {
+    TaskError {
+        code: crate::error_code(e).to_string(),
+        message: e.to_string(),
+    }
+}

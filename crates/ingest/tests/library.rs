@@ -1,0 +1,324 @@
+//! The library over a real sled store: ingest through the worker, search by
+//! every method, retrain and switch, delete, reopen; a search concurrent with
+//! a switch sees one version; a retrain that dies before the switch leaves
+//! the old vocabulary current.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+use heatseek_descriptor::VocabularyParams;
+use heatseek_ingest::{Library, LibraryError, Method, PipelineParams, Worker, WorkerConfig};
+use heatseek_mesh::shapes::{bent, capsule, ellipsoid, rotation, torus, transformed};
+use heatseek_mesh::{write, LoadOptions, Mesh};
+use heatseek_store::{NewUpload, RetrainTask, SledStore, Store, StoreOptions, TaskStatus};
+
+fn params() -> PipelineParams {
+    PipelineParams {
+        eigenpairs: 120,
+        threads: 1,
+        ..PipelineParams::default()
+    }
+}
+
+fn vocabulary_params() -> VocabularyParams {
+    VocabularyParams {
+        words: 12,
+        restarts: 2,
+        ..VocabularyParams::default()
+    }
+}
+
+/// Three classes of three members each: a capsule in three bends, a torus
+/// in three rigid poses and scales, a flattened ellipsoid in three poses.
+fn library_meshes() -> Vec<(String, Mesh)> {
+    let c = capsule(0.35, 2.4, 3);
+    let t = torus(1.0, 0.35, 40, 16);
+    let e = ellipsoid(1.0, 0.7, 0.35, 3);
+    vec![
+        ("capsule-straight".into(), c.clone()),
+        ("capsule-bent-3".into(), bent(&c, 3.0)),
+        ("capsule-bent-1.6".into(), bent(&c, 1.6)),
+        ("torus-a".into(), t.clone()),
+        (
+            "torus-b".into(),
+            transformed(&t, rotation([1.0, 0.0, 0.0], 1.0), 2.0, [5.0, 0.0, 0.0]),
+        ),
+        (
+            "torus-c".into(),
+            transformed(&t, rotation([0.0, 1.0, 1.0], 2.0), 0.5, [0.0, 1.0, 0.0]),
+        ),
+        ("ellipsoid-a".into(), e.clone()),
+        (
+            "ellipsoid-b".into(),
+            transformed(&e, rotation([0.0, 0.0, 1.0], 0.7), 3.0, [0.0; 3]),
+        ),
+        (
+            "ellipsoid-c".into(),
+            transformed(&e, rotation([1.0, 1.0, 0.0], 2.5), 0.2, [1.0; 3]),
+        ),
+    ]
+}
+
+fn upload(name: &str, bytes: Vec<u8>, file: &str) -> NewUpload {
+    NewUpload {
+        bytes,
+        name: name.into(),
+        file_name: Some(file.into()),
+        format: None,
+        collection: Some(name.split('-').next().unwrap().to_string()),
+    }
+}
+
+fn open(path: &std::path::Path) -> (Arc<Library>, Worker) {
+    let store: Arc<dyn Store> =
+        Arc::new(SledStore::open(path, StoreOptions::default()).expect("store"));
+    let library = Arc::new(Library::open(store, params(), vocabulary_params()).expect("library"));
+    let worker = Worker::start(
+        library.clone(),
+        LoadOptions::default(),
+        WorkerConfig {
+            threads: 2,
+            auto_train_after: 0,
+        },
+        None,
+    )
+    .expect("worker");
+    (library, worker)
+}
+
+fn ingest_all(library: &Library, worker: &Worker) -> Vec<u64> {
+    let uploads: Vec<NewUpload> = library_meshes()
+        .into_iter()
+        .enumerate()
+        .map(|(i, (name, m))| match i % 3 {
+            0 => upload(&name, write::obj(&m), &format!("{name}.obj")),
+            1 => upload(&name, write::off(&m), &format!("{name}.off")),
+            _ => upload(&name, write::stl_binary(&m), &format!("{name}.stl")),
+        })
+        .collect();
+    let tasks = library.store().enqueue_ingest(uploads).unwrap();
+    worker.submit(&tasks.iter().map(|t| t.id).collect::<Vec<_>>());
+    worker.wait_idle();
+    tasks
+        .iter()
+        .map(|t| {
+            let t = library.store().task(t.id).unwrap().unwrap();
+            assert_eq!(t.status, TaskStatus::Succeeded, "{:?}", t.error);
+            t.shape().unwrap()
+        })
+        .collect()
+}
+
+fn retrain(library: &Library, worker: &Worker) -> u32 {
+    let task = library
+        .store()
+        .enqueue_retrain(RetrainTask::default())
+        .unwrap();
+    worker.submit(&[task.id]);
+    let done = worker
+        .wait_for(task.id, Duration::from_secs(120))
+        .unwrap()
+        .unwrap();
+    assert_eq!(done.status, TaskStatus::Succeeded, "{:?}", done.error);
+    done.vocabulary.unwrap()
+}
+
+fn names(library: &Library, id: u64, method: Method, k: usize) -> Vec<String> {
+    library
+        .similar(id, method, k, None)
+        .unwrap()
+        .matches
+        .into_iter()
+        .map(|m| m.name)
+        .collect()
+}
+
+fn class(name: &str) -> &str {
+    name.split('-').next().unwrap()
+}
+
+#[test]
+fn ingest_search_retrain_delete_and_reopen() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("db");
+    let (ids, before) = {
+        let (library, worker) = open(&path);
+        let ids = ingest_all(&library, &worker);
+        assert_eq!(library.len(), 9);
+        // A broken upload fails with the loader's code and stores nothing.
+        let bad = library
+            .store()
+            .enqueue_ingest(vec![upload(
+                "broken",
+                b"OFF\n3 1 0\n0 0 0\n".to_vec(),
+                "broken.off",
+            )])
+            .unwrap();
+        worker.submit(&[bad[0].id]);
+        let failed = worker
+            .wait_for(bad[0].id, Duration::from_secs(30))
+            .unwrap()
+            .unwrap();
+        assert_eq!(failed.status, TaskStatus::Failed);
+        assert_eq!(failed.error.as_ref().unwrap().code, "truncated_file");
+        assert_eq!(library.len(), 9);
+
+        // Before any vocabulary: Shape DNA works, the bags say how to train.
+        let err = library.similar(ids[0], Method::Ssbof, 3, None).unwrap_err();
+        assert!(matches!(err, LibraryError::NoVocabulary("ssbof")));
+        assert!(err.to_string().contains("retrain"), "{err}");
+        let dna = library.similar(ids[3], Method::Shapedna, 8, None).unwrap();
+        assert_eq!(dna.matches.len(), 8);
+        assert!(
+            !dna.matches.iter().any(|m| m.id == ids[3]),
+            "itself excluded"
+        );
+
+        let v = retrain(&library, &worker);
+        assert_eq!(library.vocabulary().unwrap().version, v);
+        for &id in &ids {
+            let me = library.store().shape(id).unwrap().unwrap().name;
+            for method in [Method::Ssbof, Method::Bof, Method::Shapedna] {
+                let top = names(&library, id, method, 2);
+                assert!(
+                    top.iter().all(|n| class(n) == class(&me)),
+                    "{method:?}: {me} → {top:?}"
+                );
+            }
+        }
+        // k as large as the library ranks all of it (itself excluded).
+        let all = library.similar(ids[0], Method::Ssbof, 1000, None).unwrap();
+        assert_eq!(all.matches.len(), 8);
+        assert!(all
+            .matches
+            .windows(2)
+            .all(|w| w[0].distance <= w[1].distance));
+        assert_eq!(all.vocabulary, Some(v));
+        // A collection filter keeps one class.
+        let tori = library
+            .similar(ids[3], Method::Ssbof, 10, Some("torus"))
+            .unwrap();
+        assert_eq!(tori.matches.len(), 2);
+        assert!(library
+            .similar(ids[3], Method::Ssbof, 10, Some("none"))
+            .unwrap()
+            .matches
+            .is_empty());
+
+        // Delete: gone from the store and from every index.
+        let removed = library.delete(ids[8]).unwrap().expect("deleted");
+        assert_eq!(removed.name, "ellipsoid-c");
+        assert!(library.store().shape(ids[8]).unwrap().is_none());
+        assert!(library.store().summary(ids[8]).unwrap().is_none());
+        assert!(library.store().encoding(v, ids[8]).unwrap().is_none());
+        for method in [Method::Ssbof, Method::Bof, Method::Shapedna] {
+            assert!(library.vector(ids[8], method).is_none());
+            let r = library.similar(ids[6], method, 100, None).unwrap();
+            assert!(r.matches.iter().all(|m| m.id != ids[8]));
+            assert_eq!(r.matches.len(), 7);
+        }
+        let before: Vec<_> = ids[..8]
+            .iter()
+            .map(|&id| library.similar(id, Method::Ssbof, 8, None).unwrap())
+            .collect();
+        worker.shutdown();
+        (ids, before)
+    };
+    // Reopen: the same results from the indexes loaded from disk.
+    let (library, _worker) = open(&path);
+    assert_eq!(library.len(), 8);
+    for (i, &id) in ids[..8].iter().enumerate() {
+        assert_eq!(
+            library.similar(id, Method::Ssbof, 8, None).unwrap(),
+            before[i]
+        );
+    }
+}
+
+#[test]
+fn a_search_during_a_switch_sees_one_vocabulary_and_a_dead_retrain_changes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("db");
+    let (library, worker) = open(&path);
+    let ids = ingest_all(&library, &worker);
+    let v1 = retrain(&library, &worker);
+    let probe = ids[1];
+    let old = library.similar(probe, Method::Ssbof, 8, None).unwrap();
+    assert_eq!(old.vocabulary, Some(v1));
+
+    // Searches loop while a retrain with another vocabulary size runs.
+    let stop = Arc::new(AtomicBool::new(false));
+    let searcher = {
+        let (library, stop) = (library.clone(), stop.clone());
+        std::thread::spawn(move || {
+            let mut seen = Vec::new();
+            while !stop.load(Ordering::SeqCst) {
+                seen.push(library.similar(probe, Method::Ssbof, 8, None).unwrap());
+            }
+            seen
+        })
+    };
+    let new = library
+        .retrain(&RetrainTask {
+            words: Some(20),
+            ..RetrainTask::default()
+        })
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(50));
+    stop.store(true, Ordering::SeqCst);
+    let seen = searcher.join().unwrap();
+    let after = library.similar(probe, Method::Ssbof, 8, None).unwrap();
+    assert_eq!(after.vocabulary, Some(new.version));
+    assert_ne!(old.matches, after.matches, "20 words give other distances");
+    assert!(!seen.is_empty());
+    for r in &seen {
+        // Every result is wholly the old version's or wholly the new one's.
+        if r.vocabulary == Some(v1) {
+            assert_eq!(r, &old);
+        } else {
+            assert_eq!(r, &after);
+        }
+    }
+    assert_eq!(
+        library.store().current_vocabulary().unwrap(),
+        Some(new.version)
+    );
+
+    // A retrain that dies after writing its encodings, before the switch.
+    let crashed = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        library
+            .retrain_with_hook(
+                &RetrainTask {
+                    words: Some(6),
+                    ..RetrainTask::default()
+                },
+                &mut |step| {
+                    if step == "encoded" {
+                        panic!("simulated crash before the switch");
+                    }
+                },
+            )
+            .ok();
+    }));
+    assert!(crashed.is_err());
+    assert_eq!(library.vocabulary().unwrap().version, new.version);
+    assert_eq!(
+        library.similar(probe, Method::Ssbof, 8, None).unwrap(),
+        after
+    );
+    worker.shutdown();
+    drop(worker);
+    drop(library);
+    let (library, _worker) = open(&path);
+    assert_eq!(library.vocabulary().unwrap().version, new.version);
+    assert_eq!(
+        library.similar(probe, Method::Ssbof, 8, None).unwrap(),
+        after
+    );
+    // The dead retrain's encodings were removed at open.
+    let versions = library.store().vocabulary_versions().unwrap();
+    let orphan = *versions.iter().max().unwrap();
+    assert!(orphan > new.version);
+    assert!(library.store().encoding(orphan, probe).unwrap().is_none());
+}

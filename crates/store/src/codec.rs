@@ -1,0 +1,50 @@
+//! The compact, versioned binary encoding of every stored value: one byte
+//! naming the layout version of the value's type, then postcard (serde, varint
+//! integers, little-endian floats, no field names).
+//!
+//! The version byte lets a migration tell an old value from a new one in the
+//! same tree, so that a migration interrupted half-way can resume.
+
+use serde::de::DeserializeOwned;
+use serde::Serialize;
+
+use crate::StoreError;
+
+pub(crate) fn encode<T: Serialize>(layout: u8, value: &T) -> Result<Vec<u8>, StoreError> {
+    postcard::to_extend(value, vec![layout]).map_err(|e| StoreError::Encode(e.to_string()))
+}
+
+pub(crate) fn decode<T: DeserializeOwned>(
+    layout: u8,
+    what: &'static str,
+    bytes: &[u8],
+) -> Result<T, StoreError> {
+    match bytes.first() {
+        Some(&l) if l == layout => postcard::from_bytes(&bytes[1..]).map_err(|e| {
+            StoreError::Corrupt(format!("{what} (layout {layout}) does not decode: {e}"))
+        }),
+        Some(&l) => Err(StoreError::Corrupt(format!(
+            "{what} has layout {l}, expected {layout}"
+        ))),
+        None => Err(StoreError::Corrupt(format!("{what} is empty"))),
+    }
+}
+
+pub(crate) fn id_key(id: u64) -> [u8; 8] {
+    id.to_be_bytes()
+}
+
+pub(crate) fn key_id(key: &[u8]) -> Result<u64, StoreError> {
+    key.try_into()
+        .map(u64::from_be_bytes)
+        .map_err(|_| StoreError::Corrupt(format!("key of {} bytes, expected 8", key.len())))
+}
+
+/// Encodings are keyed by (vocabulary version, shape id), both big-endian so
+/// that one version's encodings are one contiguous range in id order.
+pub(crate) fn encoding_key(version: u32, id: u64) -> [u8; 12] {
+    let mut k = [0u8; 12];
+    k[..4].copy_from_slice(&version.to_be_bytes());
+    k[4..].copy_from_slice(&id.to_be_bytes());
+    k
+}
