@@ -1,10 +1,19 @@
 //! Configuration: the built-in `config/default.toml`, then a file given with
-//! `--config`, each key of the later overriding the earlier.
+//! `--config`, then `HEATSEEK_…` environment variables, each overriding the
+//! one before key by key (command-line flags come last, in each command).
+//!
+//! An environment variable names a key by its path with `__` between
+//! levels: `HEATSEEK_DATA=/srv/shapes`, `HEATSEEK_PIPELINE__EIGENPAIRS=150`,
+//! `HEATSEEK_VOCABULARY__SIGMA_RULE=hard`. Its value is read as a TOML value
+//! when it is one (numbers, booleans, arrays) and as a string otherwise.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context as _;
+use heatseek_descriptor::VocabularyParams;
+use heatseek_ingest::{PipelineParams, WorkerConfig};
 use heatseek_mesh::LoadOptions;
+use heatseek_store::StoreOptions;
 
 /// The defaults, compiled into the binary so it runs from any folder.
 pub const DEFAULT_TOML: &str = include_str!("../config/default.toml");
@@ -12,13 +21,27 @@ pub const DEFAULT_TOML: &str = include_str!("../config/default.toml");
 #[derive(Debug, Clone, Default, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Config {
+    /// The store's directory.
+    pub data: PathBuf,
     /// Loader limits and repair settings.
     pub mesh: LoadOptions,
+    pub store: StoreOptions,
+    pub pipeline: PipelineParams,
+    pub vocabulary: VocabularyParams,
+    pub worker: WorkerConfig,
 }
 
 impl Config {
     /// The defaults overlaid with `file`, if given.
     pub fn load(file: Option<&Path>) -> anyhow::Result<Config> {
+        Self::load_with_env(file, std::env::vars())
+    }
+
+    /// [`Config::load`] with the environment given.
+    pub fn load_with_env(
+        file: Option<&Path>,
+        env: impl IntoIterator<Item = (String, String)>,
+    ) -> anyhow::Result<Config> {
         let mut table: toml::Table = DEFAULT_TOML
             .parse()
             .context("built-in config/default.toml")?;
@@ -30,8 +53,38 @@ impl Config {
                 .with_context(|| format!("parsing {}", path.display()))?;
             merge(&mut table, user);
         }
+        for (name, value) in env {
+            let Some(path) = name.strip_prefix("HEATSEEK_") else {
+                continue;
+            };
+            // Variables of other tools (HEATSEEK_LOG…) are not keys.
+            if path.is_empty() || path == "LOG" {
+                continue;
+            }
+            let keys: Vec<String> = path.split("__").map(|k| k.to_ascii_lowercase()).collect();
+            let mut over = toml::Table::new();
+            let mut cursor = &mut over;
+            for k in &keys[..keys.len() - 1] {
+                cursor = cursor
+                    .entry(k.clone())
+                    .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+                    .as_table_mut()
+                    .expect("fresh table");
+            }
+            cursor.insert(keys[keys.len() - 1].clone(), env_value(&value));
+            merge(&mut table, over);
+        }
         table.try_into().context("invalid configuration")
     }
+}
+
+/// `value` as a TOML value if it parses as one, else as a string.
+fn env_value(value: &str) -> toml::Value {
+    format!("v = {value}")
+        .parse::<toml::Table>()
+        .ok()
+        .and_then(|mut t| t.remove("v"))
+        .unwrap_or_else(|| toml::Value::String(value.to_string()))
 }
 
 /// Deep merge: tables merge key by key, other values are replaced.
@@ -59,6 +112,32 @@ mod tests {
         assert_eq!(c.mesh.weld_tolerance, d.weld_tolerance);
         assert_eq!(c.mesh.reorient, d.reorient);
         assert_eq!(c.mesh.max_node_depth, d.max_node_depth);
+        assert_eq!(c.pipeline, PipelineParams::default());
+        assert_eq!(c.vocabulary, VocabularyParams::default());
+        assert_eq!(c.worker, WorkerConfig::default());
+        assert_eq!(c.store, StoreOptions::default());
+        assert_eq!(c.data, PathBuf::from("heatseek-data"));
+    }
+
+    #[test]
+    fn environment_variables_override_the_file() {
+        let env = [
+            ("HEATSEEK_PIPELINE__EIGENPAIRS", "150"),
+            ("HEATSEEK_VOCABULARY__SIGMA_RULE", "hard"),
+            ("HEATSEEK_DATA", "/srv/shapes"),
+            ("HEATSEEK_LOG", "debug"),
+            ("PATH", "/bin"),
+        ]
+        .map(|(k, v)| (k.to_string(), v.to_string()));
+        let c = Config::load_with_env(None, env).unwrap();
+        assert_eq!(c.pipeline.eigenpairs, 150);
+        assert_eq!(
+            c.vocabulary.sigma_rule,
+            heatseek_descriptor::SigmaRule::Hard
+        );
+        assert_eq!(c.data, PathBuf::from("/srv/shapes"));
+        let typo = [("HEATSEEK_PIPELINE__EIGENPAIR".to_string(), "1".to_string())];
+        assert!(Config::load_with_env(None, typo).is_err());
     }
 
     #[test]

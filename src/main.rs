@@ -5,8 +5,13 @@
 //!
 //! ```text
 //! heatseek inspect FILE… [--json]                      load meshes, print their statistics and repairs
+//! heatseek ingest PATH… [--data DIR] [--json]         bulk ingest files and folders, train at the end
+//! heatseek retrain [--data DIR] [--words V]            train a new vocabulary and switch to it
 //! heatseek bench eigen MESH… [--k 200] [--threads N]   time and verify the eigensolver
 //! ```
+//!
+//! Logs go to stderr, filtered by `HEATSEEK_LOG` (tracing's env-filter
+//! syntax, default `warn`).
 
 use std::process::ExitCode;
 
@@ -14,6 +19,7 @@ use clap::{Parser, Subcommand};
 
 mod bench;
 mod config;
+mod ingest;
 mod inspect;
 
 #[derive(Parser)]
@@ -31,6 +37,11 @@ struct Cli {
 enum Command {
     /// Load mesh files and report format, size, topology and what repair changed.
     Inspect(inspect::Args),
+    /// Bulk ingest mesh files and folders into the store (through the task
+    /// queue), then train the vocabulary.
+    Ingest(ingest::Args),
+    /// Train a new vocabulary from the stored summaries and switch to it.
+    Retrain(ingest::RetrainArgs),
     /// Benchmarks of the numeric core.
     #[command(subcommand)]
     Bench(bench::Bench),
@@ -38,8 +49,11 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    init_logging("warn");
     let result = match cli.command {
         Command::Inspect(args) => inspect::run(&args),
+        Command::Ingest(args) => ingest::run(&args),
+        Command::Retrain(args) => ingest::retrain(&args),
         Command::Bench(b) => bench::run(&b),
     };
     match result {
@@ -49,4 +63,14 @@ fn main() -> ExitCode {
             ExitCode::from(2)
         }
     }
+}
+
+/// Structured logs on stderr; `HEATSEEK_LOG` overrides the default level.
+fn init_logging(default: &str) {
+    let filter = tracing_subscriber::EnvFilter::try_from_env("HEATSEEK_LOG")
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
 }

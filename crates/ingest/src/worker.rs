@@ -20,7 +20,7 @@ use crate::library::{Library, LibraryError};
 use crate::pipeline::process;
 
 /// Settings of the worker (`[worker]` in the configuration).
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct WorkerConfig {
     /// Tasks processed at once (each eigen solve uses the pipeline's threads).

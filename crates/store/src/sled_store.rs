@@ -28,7 +28,7 @@ const META_NEXT_VOCABULARY: &[u8] = b"next_vocabulary_version";
 pub(crate) const META_CURRENT_VOCABULARY: &[u8] = b"current_vocabulary";
 
 /// Settings of a store.
-#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct StoreOptions {
     /// Keep original uploads after ingestion (for `GET /shapes/{id}/model`).

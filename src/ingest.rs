@@ -1,0 +1,439 @@
+//! `heatseek ingest PATH… [--data DIR]`: bulk ingest of files and folders
+//! into the store, through the same persisted task queue and worker as the
+//! server; trains the vocabulary at its end. `heatseek retrain`: trains a new
+//! vocabulary from the stored summaries and switches to it.
+//!
+//! With `--json`, one event per line on stdout: `enqueued` (the upload is on
+//! disk: acknowledged), `skipped`, `succeeded`, `failed`, `trained`, `done`.
+
+use std::collections::HashSet;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use anyhow::Context as _;
+use heatseek_ingest::{Library, Worker};
+use heatseek_store::{
+    content_hash, now_ms, NewUpload, RetrainTask, SledStore, Store, Task, TaskKind, TaskStatus,
+};
+use serde_json::json;
+
+use crate::config::Config;
+
+/// Options every command that opens the store shares.
+#[derive(clap::Args, Debug, Clone)]
+pub struct StoreArgs {
+    /// Configuration file (TOML) overriding config/default.toml.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// The store's directory (default: `data` of the configuration,
+    /// `heatseek-data` in the working folder).
+    #[arg(long)]
+    pub data: Option<PathBuf>,
+}
+
+impl StoreArgs {
+    pub fn config(&self) -> anyhow::Result<Config> {
+        let mut c = Config::load(self.config.as_deref())?;
+        if let Some(d) = &self.data {
+            c.data = d.clone();
+        }
+        Ok(c)
+    }
+}
+
+/// Opens the store and loads the library from it.
+pub fn open_library(config: &Config) -> anyhow::Result<Arc<Library>> {
+    let store = SledStore::open(&config.data, config.store.clone())
+        .with_context(|| format!("opening the store at {}", config.data.display()))?;
+    let store: Arc<dyn Store> = Arc::new(store);
+    Ok(Arc::new(Library::open(
+        store,
+        config.pipeline.clone(),
+        config.vocabulary.clone(),
+    )?))
+}
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Mesh files and folders (searched recursively for .obj .gltf .glb .off
+    /// .ply .stl). With none, only the tasks already queued are run.
+    paths: Vec<PathBuf>,
+    #[command(flatten)]
+    store: StoreArgs,
+    /// Put every shape in this collection.
+    #[arg(long)]
+    collection: Option<String>,
+    /// Put each shape in the collection named by its file's folder.
+    #[arg(long, conflicts_with = "collection")]
+    collection_from_folder: bool,
+    /// Ingest files whose content is already in the library again.
+    #[arg(long)]
+    allow_duplicates: bool,
+    /// Uploads acknowledged per transaction.
+    #[arg(long, default_value_t = 32)]
+    batch: usize,
+    /// Worker threads (overrides worker.threads).
+    #[arg(long)]
+    workers: Option<usize>,
+    /// Do not train a vocabulary at the end.
+    #[arg(long)]
+    no_train: bool,
+    /// Train a new vocabulary at the end even if the current one is fresh.
+    #[arg(long, conflicts_with = "no_train")]
+    retrain: bool,
+    /// One JSON event per line on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+const EXTENSIONS: [&str; 6] = ["obj", "gltf", "glb", "off", "ply", "stl"];
+
+/// Mesh files under `paths`, each with the root it was found under.
+fn collect(paths: &[PathBuf]) -> anyhow::Result<Vec<(PathBuf, PathBuf)>> {
+    fn walk(root: &Path, dir: &Path, out: &mut Vec<(PathBuf, PathBuf)>) -> anyhow::Result<()> {
+        let mut entries: Vec<_> = std::fs::read_dir(dir)
+            .with_context(|| format!("reading {}", dir.display()))?
+            .collect::<Result<_, _>>()?;
+        entries.sort_by_key(|e| e.file_name());
+        for e in entries {
+            let p = e.path();
+            if p.is_dir() {
+                walk(root, &p, out)?;
+            } else if p
+                .extension()
+                .and_then(|x| x.to_str())
+                .is_some_and(|x| EXTENSIONS.contains(&x.to_ascii_lowercase().as_str()))
+            {
+                out.push((root.to_path_buf(), p));
+            }
+        }
+        Ok(())
+    }
+    let mut out = Vec::new();
+    for p in paths {
+        if p.is_dir() {
+            walk(p, p, &mut out)?;
+        } else if p.is_file() {
+            out.push((p.parent().unwrap_or(Path::new("")).to_path_buf(), p.clone()));
+        } else {
+            anyhow::bail!("{} is neither a file nor a folder", p.display());
+        }
+    }
+    Ok(out)
+}
+
+struct Counts {
+    succeeded: usize,
+    failed: usize,
+}
+
+fn emit(json: bool, value: serde_json::Value) {
+    if json {
+        println!("{value}");
+    }
+}
+
+pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
+    let start = Instant::now();
+    let mut config = args.store.config()?;
+    if let Some(w) = args.workers {
+        config.worker.threads = w.max(1);
+    }
+    // The end of a bulk ingest trains; no vocabulary half-way.
+    config.worker.auto_train_after = 0;
+    let library = open_library(&config)?;
+    let store = library.store().clone();
+    let files = collect(&args.paths)?;
+
+    let progress = if args.json {
+        indicatif::ProgressBar::hidden()
+    } else {
+        let bar = indicatif::ProgressBar::new(0);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{elapsed_precise} [{bar:40}] {pos}/{len} shapes ({per_sec}, eta {eta}) {msg}",
+            )
+            .expect("template")
+            .progress_chars("=> "),
+        );
+        bar
+    };
+    let counts = Arc::new(Mutex::new(Counts {
+        succeeded: 0,
+        failed: 0,
+    }));
+    let listener = {
+        let (counts, bar, json) = (counts.clone(), progress.clone(), args.json);
+        Arc::new(move |task: &Task| {
+            let mut c = counts.lock().unwrap_or_else(|e| e.into_inner());
+            let TaskKind::Ingest(t) = &task.kind else {
+                return;
+            };
+            bar.inc(1);
+            match task.status {
+                TaskStatus::Succeeded => {
+                    c.succeeded += 1;
+                    emit(
+                        json,
+                        json!({"event": "succeeded", "task": task.id, "shape": t.shape,
+                               "name": t.name, "stages": task.stages}),
+                    );
+                }
+                _ => {
+                    c.failed += 1;
+                    let e = task.error.clone();
+                    if !json {
+                        bar.println(format!(
+                            "failed: {}: {}",
+                            t.name,
+                            e.as_ref().map_or("", |e| e.message.as_str())
+                        ));
+                    }
+                    emit(
+                        json,
+                        json!({"event": "failed", "task": task.id, "shape": t.shape,
+                               "name": t.name, "error": e}),
+                    );
+                }
+            }
+        }) as heatseek_ingest::Listener
+    };
+    let pending = store.unfinished_tasks()?;
+    progress.set_length(pending.len() as u64);
+    let worker = Worker::start(
+        library.clone(),
+        config.mesh.clone(),
+        config.worker.clone(),
+        Some(listener),
+    )?;
+
+    // Content already in the library, or already queued, is skipped.
+    let mut known: HashSet<String> = HashSet::new();
+    if !args.allow_duplicates {
+        store.scan_shapes(&mut |r| {
+            known.insert(r.content_hash);
+            Ok(())
+        })?;
+        for t in &pending {
+            if let TaskKind::Ingest(i) = &t.kind {
+                known.insert(i.upload.clone());
+            }
+        }
+    }
+    let mut skipped = 0usize;
+    let mut enqueued = 0usize;
+    for chunk in files.chunks(args.batch.max(1)) {
+        // Back-pressure: keep at most two batches waiting in memory.
+        while worker.queue_len() > 2 * args.batch.max(1) {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let mut uploads = Vec::new();
+        for (root, path) in chunk {
+            let bytes = match std::fs::read(path) {
+                Ok(b) => b,
+                Err(e) => {
+                    skipped += 1;
+                    emit(
+                        args.json,
+                        json!({"event": "skipped", "file": path, "reason": e.to_string()}),
+                    );
+                    continue;
+                }
+            };
+            if !args.allow_duplicates && !known.insert(content_hash(&bytes)) {
+                skipped += 1;
+                emit(
+                    args.json,
+                    json!({"event": "skipped", "file": path, "reason": "already in the library"}),
+                );
+                continue;
+            }
+            let name = path
+                .strip_prefix(root)
+                .unwrap_or(path)
+                .to_string_lossy()
+                .into_owned();
+            let collection = if args.collection_from_folder {
+                path.parent()
+                    .and_then(|p| p.file_name())
+                    .map(|n| n.to_string_lossy().into_owned())
+            } else {
+                args.collection.clone()
+            };
+            uploads.push(NewUpload {
+                bytes,
+                name,
+                file_name: path.file_name().map(|n| n.to_string_lossy().into_owned()),
+                format: None,
+                collection,
+            });
+        }
+        if uploads.is_empty() {
+            continue;
+        }
+        let tasks = store.enqueue_ingest(uploads)?;
+        progress.inc_length(tasks.len() as u64);
+        for t in &tasks {
+            if let TaskKind::Ingest(i) = &t.kind {
+                emit(
+                    args.json,
+                    json!({"event": "enqueued", "task": t.id, "shape": i.shape, "name": i.name,
+                           "hash": i.upload}),
+                );
+            }
+        }
+        enqueued += tasks.len();
+        worker.submit(&tasks.iter().map(|t| t.id).collect::<Vec<_>>());
+    }
+    worker.wait_idle();
+    worker.shutdown();
+    progress.finish_and_clear();
+
+    // Train at the end when there is no vocabulary yet, when the library has
+    // more than doubled since the current one, or when asked.
+    let mut trained = None;
+    if !args.no_train && !library.is_empty() {
+        let stale = library
+            .vocabulary()
+            .is_none_or(|v| library.len() as u64 > 2 * v.trained_on);
+        if stale || args.retrain {
+            if !args.json {
+                eprintln!("training a vocabulary on {} shapes…", library.len());
+            }
+            let v = retrain_as_task(&library, RetrainTask::default(), args.json, None)?;
+            trained = Some(v);
+        }
+    }
+    let c = counts.lock().unwrap_or_else(|e| e.into_inner());
+    let seconds = start.elapsed().as_secs_f64();
+    emit(
+        args.json,
+        json!({"event": "done", "enqueued": enqueued, "succeeded": c.succeeded,
+               "failed": c.failed, "skipped": skipped, "shapes": library.len(),
+               "vocabulary": trained.or(library.vocabulary().map(|v| v.version)),
+               "seconds": seconds}),
+    );
+    if !args.json {
+        println!(
+            "{} enqueued, {} ingested, {} failed, {} skipped in {:.1} s ({:.2} shapes/s); library: {} shapes, vocabulary {}",
+            enqueued,
+            c.succeeded,
+            c.failed,
+            skipped,
+            seconds,
+            c.succeeded as f64 / seconds.max(1e-9),
+            library.len(),
+            library
+                .vocabulary()
+                .map_or("none".to_string(), |v| format!("v{} ({} words)", v.version, v.vocabulary.words()))
+        );
+    }
+    Ok(if c.failed > 0 {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    })
+}
+
+/// Runs a retrain as a recorded task: enqueued (acknowledged), processing,
+/// then succeeded or failed. A crash leaves it `processing`, and the next
+/// worker start runs it again.
+fn retrain_as_task(
+    library: &Library,
+    request: RetrainTask,
+    json: bool,
+    pause_before_switch: Option<Duration>,
+) -> anyhow::Result<u32> {
+    let store = library.store();
+    let mut task = store.enqueue_retrain(request.clone())?;
+    task.status = TaskStatus::Processing;
+    task.started_ms = Some(now_ms());
+    task.attempts += 1;
+    store.put_task(&task)?;
+    let start = Instant::now();
+    let result = library.retrain_with_hook(&request, &mut |step| {
+        emit(
+            json,
+            json!({"event": "retrain", "step": step, "task": task.id}),
+        );
+        if step == "encoded" {
+            if let Some(p) = pause_before_switch {
+                std::thread::sleep(p);
+            }
+        }
+    });
+    task.finished_ms = Some(now_ms());
+    task.stages = vec![heatseek_store::Stage {
+        name: "retrain".into(),
+        ms: start.elapsed().as_secs_f64() * 1e3,
+    }];
+    match result {
+        Ok(v) => {
+            task.status = TaskStatus::Succeeded;
+            task.vocabulary = Some(v.version);
+            store.put_task(&task)?;
+            emit(
+                json,
+                json!({"event": "trained", "task": task.id, "vocabulary": v.version,
+                       "words": v.vocabulary.words(), "sigma": v.vocabulary.sigma,
+                       "shapes": v.trained_on, "ms": v.train_ms}),
+            );
+            Ok(v.version)
+        }
+        Err(e) => {
+            task.status = TaskStatus::Failed;
+            task.error = Some(heatseek_ingest::worker::error_of(&e));
+            store.put_task(&task)?;
+            Err(e.into())
+        }
+    }
+}
+
+#[derive(clap::Args)]
+pub struct RetrainArgs {
+    #[command(flatten)]
+    store: StoreArgs,
+    /// V, the number of words (default: vocabulary.words).
+    #[arg(long)]
+    words: Option<usize>,
+    /// Training points drawn from the summaries (default: vocabulary.max_samples).
+    #[arg(long)]
+    samples: Option<usize>,
+    #[arg(long)]
+    seed: Option<u64>,
+    /// One JSON event per line on stdout.
+    #[arg(long)]
+    json: bool,
+    /// Testing hook: sleep this long between writing the new encodings and
+    /// the switch (to kill the process there).
+    #[arg(long, hide = true)]
+    debug_pause_before_switch_ms: Option<u64>,
+}
+
+pub fn retrain(args: &RetrainArgs) -> anyhow::Result<ExitCode> {
+    let config = args.store.config()?;
+    let library = open_library(&config)?;
+    let v = retrain_as_task(
+        &library,
+        RetrainTask {
+            words: args.words,
+            samples: args.samples,
+            seed: args.seed,
+        },
+        args.json,
+        args.debug_pause_before_switch_ms.map(Duration::from_millis),
+    )?;
+    if !args.json {
+        let r = library.vocabulary().expect("just trained");
+        println!(
+            "vocabulary v{v}: {} words, σ = {:.4}, trained on {} shapes in {:.1} s",
+            r.vocabulary.words(),
+            r.vocabulary.sigma,
+            r.trained_on,
+            r.train_ms / 1e3
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
