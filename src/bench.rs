@@ -20,6 +20,8 @@ use crate::config::Config;
 pub enum Bench {
     /// Smallest eigenpairs of L φ = λ M φ: timings, residuals, inertia check.
     Eigen(EigenArgs),
+    /// Record sizes, re-encoding rate and index load time of a store.
+    Store(crate::bench_store::StoreArgs),
 }
 
 #[derive(clap::Args)]
@@ -62,6 +64,7 @@ pub struct EigenArgs {
 pub fn run(bench: &Bench) -> anyhow::Result<ExitCode> {
     match bench {
         Bench::Eigen(args) => eigen(args),
+        Bench::Store(args) => crate::bench_store::run(args),
     }
 }
 

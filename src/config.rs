@@ -29,6 +29,7 @@ pub struct Config {
     pub pipeline: PipelineParams,
     pub vocabulary: VocabularyParams,
     pub worker: WorkerConfig,
+    pub server: heatseek_server::ServerConfig,
 }
 
 impl Config {
@@ -116,6 +117,7 @@ mod tests {
         assert_eq!(c.vocabulary, VocabularyParams::default());
         assert_eq!(c.worker, WorkerConfig::default());
         assert_eq!(c.store, StoreOptions::default());
+        assert_eq!(c.server, heatseek_server::ServerConfig::default());
         assert_eq!(c.data, PathBuf::from("heatseek-data"));
     }
 

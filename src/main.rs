@@ -5,9 +5,11 @@
 //!
 //! ```text
 //! heatseek inspect FILE… [--json]                      load meshes, print their statistics and repairs
+//! heatseek serve [--data DIR] [--bind ADDR:PORT]       the HTTP query service and ingest worker
 //! heatseek ingest PATH… [--data DIR] [--json]         bulk ingest files and folders, train at the end
 //! heatseek retrain [--data DIR] [--words V]            train a new vocabulary and switch to it
 //! heatseek bench eigen MESH… [--k 200] [--threads N]   time and verify the eigensolver
+//! heatseek bench store --data DIR | --synthetic N      record sizes, re-encoding rate, index load
 //! ```
 //!
 //! Logs go to stderr, filtered by `HEATSEEK_LOG` (tracing's env-filter
@@ -18,9 +20,11 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod bench;
+mod bench_store;
 mod config;
 mod ingest;
 mod inspect;
+mod serve;
 
 #[derive(Parser)]
 #[command(
@@ -35,6 +39,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Run the HTTP query service and the ingest worker.
+    Serve(serve::Args),
     /// Load mesh files and report format, size, topology and what repair changed.
     Inspect(inspect::Args),
     /// Bulk ingest mesh files and folders into the store (through the task
@@ -49,8 +55,13 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    init_logging("warn");
+    init_logging(if matches!(cli.command, Command::Serve(_)) {
+        "info"
+    } else {
+        "warn"
+    });
     let result = match cli.command {
+        Command::Serve(args) => serve::run(&args),
         Command::Inspect(args) => inspect::run(&args),
         Command::Ingest(args) => ingest::run(&args),
         Command::Retrain(args) => ingest::retrain(&args),
@@ -72,5 +83,6 @@ fn init_logging(default: &str) {
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .try_init();
 }

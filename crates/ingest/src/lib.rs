@@ -14,7 +14,7 @@ pub mod pipeline;
 pub mod worker;
 
 pub use library::{Library, LibraryError, LibraryStats, Match, Method, QueryVectors, SearchResult};
-pub use pipeline::{process, reencode, PipelineParams, Processed};
+pub use pipeline::{check_size, process, reencode, PipelineParams, Processed};
 pub use worker::{Listener, Worker, WorkerConfig};
 
 /// Why the pipeline could not make a record of a model.

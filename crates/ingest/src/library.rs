@@ -172,6 +172,8 @@ pub struct Library {
     state: RwLock<Snapshot>,
     writer: Mutex<()>,
     load_ms: f64,
+    /// Shapes in the indexes, readable without the lock (health checks).
+    count: std::sync::atomic::AtomicUsize,
 }
 
 impl Library {
@@ -261,7 +263,9 @@ impl Library {
                 }
             }
         }
+        let shapes = snap.shapes.len();
         Ok(Library {
+            count: std::sync::atomic::AtomicUsize::new(shapes),
             store,
             params,
             vocabulary_params,
@@ -303,8 +307,9 @@ impl Library {
         }
     }
 
+    /// Shapes in the library (lock-free).
     pub fn len(&self) -> usize {
-        self.read().shapes.len()
+        self.count.load(std::sync::atomic::Ordering::SeqCst)
     }
 
     pub fn is_empty(&self) -> bool {
@@ -512,6 +517,8 @@ impl Library {
                 tag,
             },
         );
+        self.count
+            .store(s.shapes.len(), std::sync::atomic::Ordering::SeqCst);
         Ok(record)
     }
 
@@ -521,6 +528,8 @@ impl Library {
         let removed = self.store.delete_shape(id)?;
         let mut s = self.write();
         s.shapes.remove(&id);
+        self.count
+            .store(s.shapes.len(), std::sync::atomic::Ordering::SeqCst);
         s.dna.remove(id);
         if let Some(i) = &mut s.bof {
             i.remove(id);
@@ -614,27 +623,46 @@ impl Library {
         // 2. Re-encode every stored shape from its summary.
         let words = record.vocabulary.words();
         let (mut bof, mut ssbof) = encoding_indexes(words, self.store.shape_count()?)?;
-        let mut batch = Vec::with_capacity(256);
-        let mut failure = None;
-        self.store.scan_summaries(&mut |id, summary| {
-            match reencode(&summary, &record.vocabulary, record.ssbof_time) {
-                Ok(e) => {
-                    bof.insert(id, &e.bof).ok();
-                    ssbof.insert(id, &e.ssbof).ok();
-                    batch.push((id, e));
-                }
-                Err(e) => failure = Some(e),
+        // Chunks of summaries are re-encoded in parallel (rayon) while the
+        // scan reads the next ones; each chunk's encodings are written
+        // before the next is read, so memory stays bounded.
+        let mut chunk: Vec<(ShapeId, heatseek_store::ShapeSummary)> = Vec::with_capacity(512);
+        let flush_chunk = |chunk: &mut Vec<(ShapeId, heatseek_store::ShapeSummary)>,
+                           bof: &mut Index,
+                           ssbof: &mut Index|
+         -> Result<(), LibraryError> {
+            use rayon::prelude::*;
+            let encoded: Vec<(ShapeId, Encoding)> = chunk
+                .par_iter()
+                .map(|(id, s)| Ok((*id, reencode(s, &record.vocabulary, record.ssbof_time)?)))
+                .collect::<Result<_, PipelineError>>()?;
+            for (id, e) in &encoded {
+                bof.insert(*id, &e.bof)?;
+                ssbof.insert(*id, &e.ssbof)?;
             }
-            if batch.len() == 256 {
-                self.store.put_encodings(version, &batch)?;
-                batch.clear();
-            }
+            self.store.put_encodings(version, &encoded)?;
+            chunk.clear();
             Ok(())
-        })?;
-        if let Some(e) = failure {
-            return Err(e.into());
-        }
-        self.store.put_encodings(version, &batch)?;
+        };
+        let mut failure = None;
+        self.store
+            .scan_summaries(&mut |id, summary| {
+                chunk.push((id, summary));
+                if chunk.len() == 512 {
+                    if let Err(e) = flush_chunk(&mut chunk, &mut bof, &mut ssbof) {
+                        failure = Some(e);
+                        return Err(heatseek_store::StoreError::Encode(
+                            "re-encoding failed".into(),
+                        ));
+                    }
+                }
+                Ok(())
+            })
+            .map_err(|e| match failure.take() {
+                Some(f) => f,
+                None => e.into(),
+            })?;
+        flush_chunk(&mut chunk, &mut bof, &mut ssbof)?;
         hook("encoded");
 
         // 3. Catch up with writes made meanwhile and switch.

@@ -88,13 +88,8 @@ pub fn process(
     let loaded = heatseek_mesh::load(input, mesh)?;
     stage(&mut stages, "load", t);
 
-    // Shape DNA needs `shape_dna` eigenvalues after one zero eigenvalue per
-    // component; a mesh coarser than that cannot give a meaningful spectrum.
+    let need = check_size(&loaded, params)?;
     let n = loaded.mesh.vertices.len();
-    let need = params.shape_dna + loaded.stats.components + 1;
-    if n < need {
-        return Err(PipelineError::TooSmall { vertices: n, need });
-    }
     let t = Instant::now();
     let lb = LaplaceBeltrami::assemble(
         &loaded.mesh.vertices,
@@ -143,6 +138,22 @@ pub fn process(
         shape_dna: dna.iter().map(|&v| v as f32).collect(),
         stages,
     })
+}
+
+/// Refuses a mesh too coarse for the pipeline; returns the fewest
+/// eigenpairs it needs. Shape DNA needs `shape_dna` eigenvalues after one
+/// zero eigenvalue per component, so a mesh with fewer vertices than that
+/// cannot give a meaningful spectrum.
+pub fn check_size(
+    loaded: &heatseek_mesh::LoadedMesh,
+    params: &PipelineParams,
+) -> Result<usize, PipelineError> {
+    let n = loaded.mesh.vertices.len();
+    let need = params.shape_dna + loaded.stats.components + 1;
+    if n < need {
+        return Err(PipelineError::TooSmall { vertices: n, need });
+    }
+    Ok(need)
 }
 
 impl Processed {

@@ -283,18 +283,19 @@ impl Inner {
                         task.stages = p.stages.clone();
                         task.status = TaskStatus::Succeeded;
                         task.finished_ms = Some(now_ms());
+                        // The stored task holds the pipeline's stages; the
+                        // commit (encoding under the current vocabulary and
+                        // the acknowledged write) is timed in the log line.
                         let t = Instant::now();
                         self.library.commit(&task, &p)?;
-                        task.stages.push(Stage {
-                            name: "commit".into(),
-                            ms: t.elapsed().as_secs_f64() * 1e3,
-                        });
+                        let commit_ms = t.elapsed().as_secs_f64() * 1e3;
                         tracing::info!(
                             task = task.id,
                             shape = ingest.shape,
                             name = %ingest.name,
                             vertices = p.stats.vertices,
                             stages = %stage_line(&task.stages),
+                            commit_ms = format!("{commit_ms:.1}"),
                             total_ms = format!("{:.1}", start.elapsed().as_secs_f64() * 1e3),
                             "ingested"
                         );

@@ -33,6 +33,8 @@ mod load;
 mod mesh;
 pub mod repair;
 pub mod shapes;
+#[doc(hidden)]
+pub mod testdata;
 pub mod topology;
 pub mod write;
 

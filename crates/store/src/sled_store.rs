@@ -586,3 +586,39 @@ impl Store for SledStore {
         Ok(())
     }
 }
+
+/// A shape as [`SledStore::bench_import`] takes it.
+#[doc(hidden)]
+pub type BenchShape = (
+    ShapeRecord,
+    ShapeSummary,
+    Option<(VocabularyVersion, Encoding)>,
+);
+
+impl SledStore {
+    /// Writes shapes directly, without tasks, uploads or a flush per shape
+    /// (one flush at the end): for benchmarks that need a large store
+    /// quickly. Not for ingestion, which must go through the task queue.
+    #[doc(hidden)]
+    pub fn bench_import(
+        &self,
+        shapes: &[BenchShape],
+    ) -> Result<()> {
+        let (mut a, mut b, mut c) = (
+            sled::Batch::default(),
+            sled::Batch::default(),
+            sled::Batch::default(),
+        );
+        for (r, s, e) in shapes {
+            a.insert(&id_key(r.id), encode(SHAPE_LAYOUT, r)?);
+            b.insert(&id_key(r.id), encode(SUMMARY_LAYOUT, s)?);
+            if let Some((v, e)) = e {
+                c.insert(&encoding_key(*v, r.id), encode(ENCODING_LAYOUT, e)?);
+            }
+        }
+        self.shapes.apply_batch(a)?;
+        self.summaries.apply_batch(b)?;
+        self.encodings.apply_batch(c)?;
+        Ok(())
+    }
+}

@@ -1,0 +1,47 @@
+//! `[server]` of the configuration.
+
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ServerConfig {
+    /// Address and port to listen on. Without an admin key the server only
+    /// listens on loopback, whatever this says.
+    pub bind: String,
+    /// Largest request body, in bytes (uploads and search models).
+    pub max_body_bytes: u64,
+    /// Searches by model (each loads the mesh and solves its eigenproblem)
+    /// and upload checks running at once; more wait up to `queue_wait_ms`.
+    pub max_concurrent_searches: usize,
+    /// How long a request waits for a compute slot before 503.
+    pub queue_wait_ms: u64,
+    /// Ingest tasks waiting before uploads are refused with 429.
+    pub max_queue: usize,
+    /// Longest a search by model or a `wait=true` may take, in seconds.
+    pub request_timeout_s: u64,
+    /// Bearer key for writes (upload, delete, retrain); none: writes are
+    /// open, and the server listens on loopback only.
+    pub admin_key: Option<String>,
+    /// Bearer key for reads (searches, listings, tasks); the admin key also
+    /// reads. None: reads are open.
+    pub read_key: Option<String>,
+    /// Largest `k` a search may ask for beyond the library's size is
+    /// clamped to the library; this caps `GET /shapes` pages.
+    pub max_page: usize,
+}
+
+impl Default for ServerConfig {
+    fn default() -> Self {
+        ServerConfig {
+            bind: "127.0.0.1:7878".into(),
+            max_body_bytes: 256 << 20,
+            max_concurrent_searches: 2,
+            queue_wait_ms: 10_000,
+            max_queue: 10_000,
+            request_timeout_s: 300,
+            admin_key: None,
+            read_key: None,
+            max_page: 1000,
+        }
+    }
+}

@@ -1,0 +1,149 @@
+//! Prometheus metrics (`GET /metrics`), with the prometheus-client crate.
+
+use std::sync::atomic::AtomicU64;
+
+use prometheus_client::encoding::EncodeLabelSet;
+use prometheus_client::metrics::counter::Counter;
+use prometheus_client::metrics::family::Family;
+use prometheus_client::metrics::gauge::Gauge;
+use prometheus_client::metrics::histogram::{exponential_buckets, Histogram};
+use prometheus_client::registry::Registry;
+
+#[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
+pub struct RequestLabels {
+    pub method: String,
+    pub route: String,
+    pub status: u16,
+}
+
+#[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
+pub struct RouteLabels {
+    pub route: String,
+}
+
+#[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
+pub struct StageLabels {
+    pub stage: String,
+}
+
+#[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
+pub struct TaskLabels {
+    pub kind: String,
+    pub status: String,
+}
+
+fn latency_histogram() -> Histogram {
+    // 0.5 ms … ~16 s.
+    Histogram::new(exponential_buckets(0.0005, 2.0, 16))
+}
+
+fn stage_histogram() -> Histogram {
+    // 1 ms … ~9 min.
+    Histogram::new(exponential_buckets(0.001, 2.5, 15))
+}
+
+pub struct Metrics {
+    pub registry: Registry,
+    pub requests: Family<RequestLabels, Counter>,
+    pub latency: Family<RouteLabels, Histogram, fn() -> Histogram>,
+    pub stages: Family<StageLabels, Histogram, fn() -> Histogram>,
+    pub tasks: Family<TaskLabels, Counter>,
+    pub queue_depth: Gauge,
+    pub processing: Gauge,
+    pub shapes: Gauge,
+    pub index_bytes: Gauge<i64, std::sync::atomic::AtomicI64>,
+    pub uploads_bytes: Counter<u64, AtomicU64>,
+}
+
+impl Metrics {
+    pub fn new() -> Metrics {
+        let mut registry = Registry::with_prefix("heatseek");
+        let requests = Family::<RequestLabels, Counter>::default();
+        let latency = Family::<RouteLabels, Histogram, fn() -> Histogram>::new_with_constructor(
+            latency_histogram,
+        );
+        let stages = Family::<StageLabels, Histogram, fn() -> Histogram>::new_with_constructor(
+            stage_histogram,
+        );
+        let tasks = Family::<TaskLabels, Counter>::default();
+        let queue_depth = Gauge::default();
+        let processing = Gauge::default();
+        let shapes = Gauge::default();
+        let index_bytes = Gauge::default();
+        let uploads_bytes = Counter::default();
+        registry.register("http_requests", "HTTP requests answered", requests.clone());
+        registry.register(
+            "http_request_duration_seconds",
+            "Time to answer an HTTP request",
+            latency.clone(),
+        );
+        registry.register(
+            "pipeline_stage_seconds",
+            "Time per ingest pipeline stage",
+            stages.clone(),
+        );
+        registry.register("tasks_finished", "Tasks finished", tasks.clone());
+        registry.register(
+            "queue_depth",
+            "Tasks waiting for the worker",
+            queue_depth.clone(),
+        );
+        registry.register(
+            "tasks_processing",
+            "Tasks being processed",
+            processing.clone(),
+        );
+        registry.register("shapes", "Shapes in the library", shapes.clone());
+        registry.register(
+            "index_bytes",
+            "Memory held by the in-memory indexes",
+            index_bytes.clone(),
+        );
+        registry.register(
+            "upload_bytes",
+            "Bytes of accepted uploads",
+            uploads_bytes.clone(),
+        );
+        Metrics {
+            registry,
+            requests,
+            latency,
+            stages,
+            tasks,
+            queue_depth,
+            processing,
+            shapes,
+            index_bytes,
+            uploads_bytes,
+        }
+    }
+
+    pub fn observe_task(&self, task: &heatseek_store::Task) {
+        self.tasks
+            .get_or_create(&TaskLabels {
+                kind: task.kind.name().into(),
+                status: task.status.name().into(),
+            })
+            .inc();
+        for s in &task.stages {
+            self.stages
+                .get_or_create(&StageLabels {
+                    stage: s.name.clone(),
+                })
+                .observe(s.ms / 1e3);
+        }
+    }
+
+    pub fn encode(&self) -> String {
+        let mut out = String::new();
+        prometheus_client::encoding::text::encode(&mut out, &self.registry)
+            .expect("writing to a String");
+        out
+    }
+}
+
+impl Default for Metrics {
+    fn default() -> Self {
+        Metrics::new()
+    }
+}

@@ -1,0 +1,682 @@
+//! The handlers. Each parses its typed parameters, hands CPU-heavy work to
+//! the bounded compute pool, and answers JSON.
+
+use std::time::{Duration, Instant};
+
+use axum::body::Body;
+use axum::extract::{FromRequestParts, Request, State};
+use axum::http::request::Parts;
+use axum::http::{header, StatusCode};
+use axum::response::{IntoResponse, Response};
+use axum::Json;
+use heatseek_ingest::{check_size, process, LibraryError, Method};
+use heatseek_mesh::Input;
+use heatseek_store::{NewUpload, RetrainTask, TaskStatus};
+use serde::de::DeserializeOwned;
+use serde::Deserialize;
+use serde_json::json;
+
+use crate::error::ApiError;
+use crate::state::SharedState;
+use crate::upload::{check_length, models, Model, ModelParams};
+use crate::views::*;
+
+/// Query parameters, with a JSON 400 when they do not parse.
+pub struct Q<T>(pub T);
+
+impl<T: DeserializeOwned, S: Send + Sync> FromRequestParts<S> for Q<T> {
+    type Rejection = ApiError;
+    async fn from_request_parts(parts: &mut Parts, _: &S) -> Result<Self, ApiError> {
+        let query = parts.uri.query().unwrap_or("");
+        serde_urlencoded_like(query).map(Q)
+    }
+}
+
+/// Parses a query string through axum's Query (serde_urlencoded).
+fn serde_urlencoded_like<T: DeserializeOwned>(query: &str) -> Result<T, ApiError> {
+    let uri: axum::http::Uri = format!("/?{query}")
+        .parse()
+        .map_err(|_| ApiError::bad_request("malformed_query", "malformed query string"))?;
+    axum::extract::Query::<T>::try_from_uri(&uri)
+        .map(|q| q.0)
+        .map_err(|e| ApiError::bad_request("invalid_parameter", e.body_text()))
+}
+
+/// A numeric id in the path, with a JSON 400 otherwise.
+pub struct Id(pub u64);
+
+impl<S: Send + Sync> FromRequestParts<S> for Id {
+    type Rejection = ApiError;
+    async fn from_request_parts(parts: &mut Parts, state: &S) -> Result<Self, ApiError> {
+        let axum::extract::Path(raw) =
+            axum::extract::Path::<String>::from_request_parts(parts, state)
+                .await
+                .map_err(|e| ApiError::bad_request("invalid_id", e.body_text()))?;
+        raw.parse::<u64>().map(Id).map_err(|_| {
+            ApiError::bad_request("invalid_id", format!("`{raw}` is not a numeric id"))
+        })
+    }
+}
+
+fn parse_method(m: Option<&str>) -> Result<Method, ApiError> {
+    match m {
+        None => Ok(Method::default()),
+        Some(m) => m
+            .parse()
+            .map_err(|e: String| ApiError::bad_request("unknown_method", e)),
+    }
+}
+
+async fn blocking<T: Send + 'static>(
+    f: impl FnOnce() -> Result<T, ApiError> + Send + 'static,
+) -> Result<T, ApiError> {
+    tokio::task::spawn_blocking(f)
+        .await
+        .map_err(|e| ApiError::internal(format!("background work failed: {e}")))?
+}
+
+// ---------------------------------------------------------------- uploads
+
+#[derive(Debug, Default, Deserialize, utoipa::IntoParams)]
+pub struct UploadParams {
+    /// Name of the shape (default: the file name).
+    pub name: Option<String>,
+    /// obj, gltf, glb, off, ply or stl; overrides Content-Type, file name and
+    /// content.
+    pub format: Option<String>,
+    /// File name, used for its extension.
+    pub filename: Option<String>,
+    /// Put the shape in this collection (searches can be restricted to it).
+    pub collection: Option<String>,
+    /// Answer when the task is done (or the request timeout passes).
+    #[serde(default)]
+    pub wait: bool,
+}
+
+impl UploadParams {
+    fn model(&self) -> ModelParams {
+        ModelParams {
+            name: self.name.clone(),
+            format: self.format.clone(),
+            filename: self.filename.clone(),
+        }
+    }
+}
+
+impl SearchParams {
+    fn model(&self) -> ModelParams {
+        ModelParams {
+            name: self.name.clone(),
+            format: self.format.clone(),
+            filename: self.filename.clone(),
+        }
+    }
+}
+
+fn default_name(m: &Model, index: usize, given: Option<&str>, many: bool) -> String {
+    match (given, &m.file_name) {
+        (Some(n), _) if !many => n.to_string(),
+        (_, Some(f)) => f.clone(),
+        (Some(n), None) => format!("{n}-{}", index + 1),
+        (None, None) => format!("shape-{}", &heatseek_store::content_hash(&m.bytes)[..12]),
+    }
+}
+
+/// Upload one or more models.
+#[utoipa::path(post, path = "/shapes", tag = "shapes",
+    params(UploadParams),
+    request_body(content = Vec<u8>, description = "A model file (raw, with ?name= and optionally ?format=), or multipart/form-data with one or more files", content_type = "application/octet-stream"),
+    responses(
+        (status = 202, description = "Enqueued: the task and the shape id", body = Accepted),
+        (status = 200, description = "With wait=true: the finished task", body = Accepted),
+        (status = 400, body = ErrorBody), (status = 401, body = ErrorBody), (status = 403, body = ErrorBody),
+        (status = 413, body = ErrorBody), (status = 415, body = ErrorBody), (status = 422, body = ErrorBody),
+        (status = 429, body = ErrorBody)))]
+pub async fn upload(
+    State(s): State<SharedState>,
+    Q(p): Q<UploadParams>,
+    req: Request,
+) -> Result<Response, ApiError> {
+    check_length(req.headers(), s.config.max_body_bytes)?;
+    let waiting = s.worker.queue_len();
+    if waiting >= s.config.max_queue {
+        return Err(ApiError::busy(
+            StatusCode::TOO_MANY_REQUESTS,
+            "queue_full",
+            format!("{waiting} uploads are waiting to be processed; retry later"),
+        ));
+    }
+    let models = models(req, &p.model(), s.config.max_body_bytes).await?;
+    let many = models.len() > 1;
+    // Refuse unusable models now, with the loader's reason, rather than
+    // acknowledge them and fail their task later.
+    let (mesh, params) = (s.mesh.clone(), s.library.params().clone());
+    let models = s
+        .compute(move || {
+            for m in &models {
+                let input = Input {
+                    bytes: &m.bytes,
+                    name: m.file_name.as_deref(),
+                    format: m.format,
+                    folder: None,
+                };
+                let loaded = heatseek_mesh::load(&input, &mesh)?;
+                check_size(&loaded, &params)?;
+            }
+            Ok(models)
+        })
+        .await?;
+    let uploads: Vec<NewUpload> = models
+        .iter()
+        .enumerate()
+        .map(|(i, m)| NewUpload {
+            bytes: m.bytes.to_vec(),
+            name: default_name(m, i, p.name.as_deref(), many),
+            file_name: m.file_name.clone(),
+            format: m.format.map(|f| f.name().to_string()),
+            collection: p.collection.clone(),
+        })
+        .collect();
+    let bytes: u64 = uploads.iter().map(|u| u.bytes.len() as u64).sum();
+    let store = s.store().clone();
+    let tasks = blocking(move || Ok(store.enqueue_ingest(uploads)?)).await?;
+    s.metrics.uploads_bytes.inc_by(bytes);
+    s.worker
+        .submit(&tasks.iter().map(|t| t.id).collect::<Vec<_>>());
+    let mut status = StatusCode::ACCEPTED;
+    let mut finished = tasks.clone();
+    if p.wait {
+        let worker = s.worker.clone();
+        let timeout = Duration::from_secs(s.config.request_timeout_s);
+        let ids: Vec<u64> = tasks.iter().map(|t| t.id).collect();
+        finished = blocking(move || {
+            let deadline = Instant::now() + timeout;
+            let mut out = Vec::new();
+            for id in ids {
+                let left = deadline.saturating_duration_since(Instant::now());
+                out.push(
+                    worker
+                        .wait_for(id, left)?
+                        .ok_or_else(|| ApiError::internal("task vanished"))?,
+                );
+            }
+            Ok(out)
+        })
+        .await?;
+        if finished.iter().all(|t| t.status.is_finished()) {
+            status = StatusCode::OK;
+        }
+    }
+    let accepted: Vec<Accepted> = finished
+        .iter()
+        .map(|t| Accepted {
+            task: TaskView::from(t),
+            shape: t.shape(),
+        })
+        .collect();
+    Ok(if many {
+        (status, Json(json!(AcceptedMany { tasks: accepted }))).into_response()
+    } else {
+        let one = accepted.into_iter().next().expect("one model");
+        (status, Json(json!(one))).into_response()
+    })
+}
+
+// ---------------------------------------------------------------- shapes
+
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
+pub struct PageParams {
+    /// Shapes per page (default 20).
+    pub limit: Option<usize>,
+    /// Start after this shape id.
+    pub after: Option<u64>,
+}
+
+/// List stored shapes in id order.
+#[utoipa::path(get, path = "/shapes", tag = "shapes", params(PageParams),
+    responses((status = 200, body = ShapePage)))]
+pub async fn list_shapes(
+    State(s): State<SharedState>,
+    Q(p): Q<PageParams>,
+) -> Result<Json<ShapePage>, ApiError> {
+    let limit = p.limit.unwrap_or(20).clamp(1, s.config.max_page);
+    let store = s.store().clone();
+    blocking(move || {
+        let page = store.shapes(p.after, limit + 1)?;
+        let next = if page.len() > limit {
+            page.get(limit - 1).map(|r| r.id)
+        } else {
+            None
+        };
+        Ok(Json(ShapePage {
+            results: page.iter().take(limit).map(ShapeView::from).collect(),
+            total: store.shape_count()?,
+            limit,
+            next,
+        }))
+    })
+    .await
+}
+
+/// One stored shape.
+#[utoipa::path(get, path = "/shapes/{id}", tag = "shapes",
+    params(("id" = u64, Path, description = "Shape id")),
+    responses((status = 200, body = ShapeView), (status = 404, body = ErrorBody)))]
+pub async fn get_shape(
+    State(s): State<SharedState>,
+    Id(id): Id,
+) -> Result<Json<ShapeView>, ApiError> {
+    let store = s.store().clone();
+    blocking(move || match store.shape(id)? {
+        Some(r) => Ok(Json(ShapeView::from(&r))),
+        None => Err(ApiError::not_found(
+            "shape_not_found",
+            format!("shape {id} not found"),
+        )),
+    })
+    .await
+}
+
+/// The original uploaded file.
+#[utoipa::path(get, path = "/shapes/{id}/model", tag = "shapes",
+    params(("id" = u64, Path, description = "Shape id")),
+    responses((status = 200, description = "The file, with its content type", content_type = "application/octet-stream"),
+        (status = 404, body = ErrorBody)))]
+pub async fn get_model(State(s): State<SharedState>, Id(id): Id) -> Result<Response, ApiError> {
+    let store = s.store().clone();
+    blocking(move || {
+        let r = store.shape(id)?.ok_or_else(|| {
+            ApiError::not_found("shape_not_found", format!("shape {id} not found"))
+        })?;
+        let bytes = match r.upload_kept {
+            true => store.upload(&r.content_hash)?,
+            false => None,
+        }
+        .ok_or_else(|| {
+            ApiError::not_found(
+                "model_not_kept",
+                format!("the original file of shape {id} was not kept (store.keep_uploads)"),
+            )
+        })?;
+        let content_type = r
+            .format
+            .parse::<heatseek_mesh::Format>()
+            .map(|f| f.content_type())
+            .unwrap_or("application/octet-stream");
+        let file = r
+            .file_name
+            .clone()
+            .unwrap_or_else(|| format!("shape-{id}.{}", r.format))
+            .replace(['"', '\\', '\r', '\n'], "_");
+        Ok((
+            [
+                (header::CONTENT_TYPE, content_type.to_string()),
+                (
+                    header::CONTENT_DISPOSITION,
+                    format!("attachment; filename=\"{file}\""),
+                ),
+            ],
+            Body::from(bytes),
+        )
+            .into_response())
+    })
+    .await
+}
+
+/// Delete a shape (from the store and every index), at once.
+#[utoipa::path(delete, path = "/shapes/{id}", tag = "shapes",
+    params(("id" = u64, Path, description = "Shape id")),
+    responses((status = 200, body = Deleted), (status = 404, body = ErrorBody)))]
+pub async fn delete_shape(
+    State(s): State<SharedState>,
+    Id(id): Id,
+) -> Result<Json<Deleted>, ApiError> {
+    let library = s.library.clone();
+    blocking(move || match library.delete(id)? {
+        Some(r) => Ok(Json(Deleted {
+            deleted: ShapeView::from(&r),
+        })),
+        None => Err(ApiError::not_found(
+            "shape_not_found",
+            format!("shape {id} not found"),
+        )),
+    })
+    .await
+}
+
+// ---------------------------------------------------------------- search
+
+#[derive(Debug, Default, Deserialize, utoipa::IntoParams)]
+pub struct SearchParams {
+    /// How many matches (default 10; may be as large as the library).
+    pub k: Option<usize>,
+    /// ssbof (default), bof or shapedna.
+    pub method: Option<String>,
+    /// Only shapes of this collection.
+    pub collection: Option<String>,
+    /// Name of the shape (default: the file name).
+    pub name: Option<String>,
+    /// obj, gltf, glb, off, ply or stl; overrides Content-Type, file name and
+    /// content.
+    pub format: Option<String>,
+    /// File name, used for its extension.
+    pub filename: Option<String>,
+}
+
+/// Search the library with a model (processed like an upload, not stored).
+#[utoipa::path(post, path = "/search", tag = "search", params(SearchParams),
+    request_body(content = Vec<u8>, description = "A model file, raw or as multipart/form-data", content_type = "application/octet-stream"),
+    responses((status = 200, body = SearchView), (status = 400, body = ErrorBody),
+        (status = 409, description = "No vocabulary yet for bof/ssbof", body = ErrorBody),
+        (status = 413, body = ErrorBody), (status = 415, body = ErrorBody), (status = 422, body = ErrorBody),
+        (status = 503, body = ErrorBody)))]
+pub async fn search(
+    State(s): State<SharedState>,
+    Q(p): Q<SearchParams>,
+    req: Request,
+) -> Result<Json<SearchView>, ApiError> {
+    let start = Instant::now();
+    check_length(req.headers(), s.config.max_body_bytes)?;
+    let method = parse_method(p.method.as_deref())?;
+    let mut list = models(req, &p.model(), s.config.max_body_bytes).await?;
+    // Checked before the (costly) processing, after the body is read.
+    if method.needs_vocabulary() && s.library.vocabulary().is_none() {
+        return Err(LibraryError::NoVocabulary(method.name()).into());
+    }
+    if list.len() != 1 {
+        return Err(ApiError::bad_request(
+            "one_model",
+            format!("a search takes one model, the body holds {}", list.len()),
+        ));
+    }
+    let model = list.remove(0);
+    let k = p.k.unwrap_or(10);
+    let (library, mesh) = (s.library.clone(), s.mesh.clone());
+    let collection = p.collection.clone();
+    let (result, query) = s
+        .compute(move || {
+            let input = Input {
+                bytes: &model.bytes,
+                name: model.file_name.as_deref(),
+                format: model.format,
+                folder: None,
+            };
+            let processed = process(&input, &mesh, library.params())?;
+            let vectors = library.query_vectors(&processed)?;
+            let result =
+                library.search(&vectors, method, k, collection.as_deref(), None, &|v, t| {
+                    Ok(processed.encode(v, t)?)
+                })?;
+            let query = json!({
+                "format": processed.format.name(),
+                "mesh": processed.stats,
+                "repair": processed.repair,
+                "repair_summary": processed.repair.summary(),
+                "spectrum": processed.spectrum_info,
+                "stages": processed.stages,
+            });
+            Ok((result, query))
+        })
+        .await?;
+    Ok(Json(SearchView::new(
+        &result,
+        start.elapsed().as_secs_f64() * 1e3,
+        query,
+    )))
+}
+
+#[derive(Debug, Default, Deserialize, utoipa::IntoParams)]
+pub struct SimilarParams {
+    /// How many matches (default 10; may be as large as the library).
+    pub k: Option<usize>,
+    /// ssbof (default), bof or shapedna.
+    pub method: Option<String>,
+    /// Only shapes of this collection.
+    pub collection: Option<String>,
+}
+
+/// Shapes similar to a stored shape (itself excluded).
+#[utoipa::path(get, path = "/shapes/{id}/similar", tag = "search",
+    params(("id" = u64, Path, description = "Shape id"), SimilarParams),
+    responses((status = 200, body = SearchView), (status = 404, body = ErrorBody), (status = 409, body = ErrorBody)))]
+pub async fn similar(
+    State(s): State<SharedState>,
+    Id(id): Id,
+    Q(p): Q<SimilarParams>,
+) -> Result<Json<SearchView>, ApiError> {
+    let start = Instant::now();
+    let method = parse_method(p.method.as_deref())?;
+    let library = s.library.clone();
+    let k = p.k.unwrap_or(10);
+    blocking(move || {
+        let r = library.similar(id, method, k, p.collection.as_deref())?;
+        Ok(Json(SearchView::new(
+            &r,
+            start.elapsed().as_secs_f64() * 1e3,
+            json!({"id": id}),
+        )))
+    })
+    .await
+}
+
+// ---------------------------------------------------------------- tasks
+
+/// One task.
+#[utoipa::path(get, path = "/tasks/{id}", tag = "tasks",
+    params(("id" = u64, Path, description = "Task id")),
+    responses((status = 200, body = TaskView), (status = 404, body = ErrorBody)))]
+pub async fn get_task(
+    State(s): State<SharedState>,
+    Id(id): Id,
+) -> Result<Json<TaskView>, ApiError> {
+    let store = s.store().clone();
+    blocking(move || match store.task(id)? {
+        Some(t) => Ok(Json(TaskView::from(&t))),
+        None => Err(ApiError::not_found(
+            "task_not_found",
+            format!("task {id} not found"),
+        )),
+    })
+    .await
+}
+
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
+pub struct TaskParams {
+    /// enqueued, processing, succeeded or failed.
+    pub status: Option<String>,
+    /// Tasks per page (default 20).
+    pub limit: Option<usize>,
+    /// Newest task id to include (pages go from newest to oldest).
+    pub from: Option<u64>,
+}
+
+/// Tasks, newest first.
+#[utoipa::path(get, path = "/tasks", tag = "tasks", params(TaskParams),
+    responses((status = 200, body = TaskPage), (status = 400, body = ErrorBody)))]
+pub async fn list_tasks(
+    State(s): State<SharedState>,
+    Q(p): Q<TaskParams>,
+) -> Result<Json<TaskPage>, ApiError> {
+    let status = p
+        .status
+        .as_deref()
+        .map(|v| v.parse::<TaskStatus>())
+        .transpose()
+        .map_err(|e| ApiError::bad_request("invalid_parameter", e))?;
+    let limit = p.limit.unwrap_or(20).clamp(1, s.config.max_page);
+    let store = s.store().clone();
+    blocking(move || {
+        let tasks = store.tasks(status, p.from, limit + 1)?;
+        let next = tasks.get(limit).map(|t| t.id);
+        Ok(Json(TaskPage {
+            results: tasks.iter().take(limit).map(TaskView::from).collect(),
+            limit,
+            next,
+        }))
+    })
+    .await
+}
+
+// ---------------------------------------------------------------- vocabulary
+
+#[derive(Debug, Default, Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RetrainBody {
+    /// V (default: vocabulary.words of the configuration).
+    pub words: Option<usize>,
+    /// Training points drawn from the stored summaries.
+    pub samples: Option<usize>,
+    pub seed: Option<u64>,
+}
+
+#[derive(Debug, Default, Deserialize, utoipa::IntoParams)]
+pub struct WaitParams {
+    /// Answer when the task is done.
+    #[serde(default)]
+    pub wait: bool,
+}
+
+/// Train a new vocabulary from the stored shapes and switch to it.
+#[utoipa::path(post, path = "/vocabulary/retrain", tag = "vocabulary", params(WaitParams),
+    request_body(content = Option<RetrainBody>, content_type = "application/json"),
+    responses((status = 202, body = Accepted), (status = 200, body = Accepted),
+        (status = 400, body = ErrorBody), (status = 409, body = ErrorBody)))]
+pub async fn retrain(
+    State(s): State<SharedState>,
+    Q(p): Q<WaitParams>,
+    body: axum::body::Bytes,
+) -> Result<Response, ApiError> {
+    let req: RetrainBody = if body.iter().all(u8::is_ascii_whitespace) {
+        RetrainBody::default()
+    } else {
+        serde_json::from_slice(&body)
+            .map_err(|e| ApiError::bad_request("malformed_json", format!("retrain body: {e}")))?
+    };
+    if let Some(w) = req.words {
+        if !(2..=256).contains(&w) {
+            return Err(ApiError::bad_request(
+                "invalid_parameter",
+                format!("words must be between 2 and 256, not {w}"),
+            ));
+        }
+    }
+    if s.library.is_empty() {
+        return Err(ApiError::new(
+            StatusCode::CONFLICT,
+            "empty_library",
+            "the library holds no shapes to train a vocabulary on: upload some first",
+        ));
+    }
+    let store = s.store().clone();
+    let task = blocking(move || {
+        Ok(store.enqueue_retrain(RetrainTask {
+            words: req.words,
+            samples: req.samples,
+            seed: req.seed,
+        })?)
+    })
+    .await?;
+    s.worker.submit(&[task.id]);
+    let mut status = StatusCode::ACCEPTED;
+    let mut task = task;
+    if p.wait {
+        let worker = s.worker.clone();
+        let timeout = Duration::from_secs(s.config.request_timeout_s);
+        let id = task.id;
+        task = blocking(move || {
+            worker
+                .wait_for(id, timeout)?
+                .ok_or_else(|| ApiError::internal("task vanished"))
+        })
+        .await?;
+        if task.status.is_finished() {
+            status = StatusCode::OK;
+        }
+    }
+    Ok((
+        status,
+        Json(Accepted {
+            task: TaskView::from(&task),
+            shape: None,
+        }),
+    )
+        .into_response())
+}
+
+/// The current vocabulary.
+#[utoipa::path(get, path = "/vocabulary", tag = "vocabulary",
+    responses((status = 200, body = VocabularyView)))]
+pub async fn vocabulary(State(s): State<SharedState>) -> Result<Json<VocabularyView>, ApiError> {
+    let current = s.library.vocabulary();
+    let shapes = s.library.len();
+    let store = s.store().clone();
+    let versions = blocking(move || Ok(store.vocabulary_versions()?)).await?;
+    Ok(Json(VocabularyView {
+        added_since: current
+            .as_ref()
+            .map_or(shapes, |v| shapes.saturating_sub(v.trained_on as usize)),
+        current: current.as_deref().map(VocabularyInfo::from),
+        shapes,
+        auto_train_after: s.auto_train_after,
+        versions,
+    }))
+}
+
+// ---------------------------------------------------------------- operations
+
+/// Liveness: answers at once, whatever the worker is doing.
+#[utoipa::path(get, path = "/health", tag = "operations", responses((status = 200, body = Health)))]
+pub async fn health(State(s): State<SharedState>) -> Json<Health> {
+    Json(Health {
+        status: "ok".into(),
+        shapes: s.library.len(),
+        queue: s.worker.queue_len(),
+        processing: s.worker.busy(),
+        version: env!("CARGO_PKG_VERSION").into(),
+    })
+}
+
+/// Prometheus metrics (text exposition format).
+#[utoipa::path(get, path = "/metrics", tag = "operations",
+    responses((status = 200, description = "Prometheus text", content_type = "text/plain")))]
+pub async fn metrics(State(s): State<SharedState>) -> Response {
+    let m = &s.metrics;
+    m.queue_depth.set(s.worker.queue_len() as i64);
+    m.processing.set(s.worker.busy() as i64);
+    m.shapes.set(s.library.len() as i64);
+    m.index_bytes.set(s.library.stats().index_bytes as i64);
+    (
+        [(
+            header::CONTENT_TYPE,
+            "application/openmetrics-text; version=1.0.0; charset=utf-8",
+        )],
+        m.encode(),
+    )
+        .into_response()
+}
+
+/// This API's OpenAPI 3 document.
+#[utoipa::path(get, path = "/openapi.json", tag = "operations",
+    responses((status = 200, description = "OpenAPI 3 document", content_type = "application/json")))]
+pub async fn openapi() -> Response {
+    use utoipa::OpenApi;
+    (
+        [(header::CONTENT_TYPE, "application/json")],
+        crate::ApiDoc::openapi()
+            .to_pretty_json()
+            .unwrap_or_else(|_| "{}".into()),
+    )
+        .into_response()
+}
+
+pub async fn not_found() -> ApiError {
+    ApiError::not_found("route_not_found", "no such route; see GET /openapi.json")
+}
+
+pub async fn method_not_allowed() -> ApiError {
+    ApiError::new(
+        StatusCode::METHOD_NOT_ALLOWED,
+        "method_not_allowed",
+        "this route does not take that method; see GET /openapi.json",
+    )
+}

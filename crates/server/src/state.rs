@@ -1,0 +1,75 @@
+//! What every handler shares.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use heatseek_ingest::{Library, Worker};
+use heatseek_mesh::LoadOptions;
+use heatseek_store::Store;
+use tokio::sync::{OwnedSemaphorePermit, Semaphore};
+
+use crate::error::ApiError;
+use crate::metrics::Metrics;
+use crate::ServerConfig;
+
+pub struct AppState {
+    pub library: Arc<Library>,
+    pub worker: Arc<Worker>,
+    pub mesh: LoadOptions,
+    pub config: ServerConfig,
+    /// Slots of the bounded compute pool for request-time mesh processing.
+    pub compute: Arc<Semaphore>,
+    pub metrics: Arc<Metrics>,
+    /// Shapes after which the worker trains the first vocabulary (0: never).
+    pub auto_train_after: usize,
+}
+
+pub type SharedState = Arc<AppState>;
+
+impl AppState {
+    pub fn store(&self) -> &Arc<dyn Store> {
+        self.library.store()
+    }
+
+    /// A compute slot, waiting at most `queue_wait_ms`; 503 with
+    /// `Retry-After` when none frees up.
+    pub async fn compute_slot(&self) -> Result<OwnedSemaphorePermit, ApiError> {
+        let wait = Duration::from_millis(self.config.queue_wait_ms);
+        match tokio::time::timeout(wait, self.compute.clone().acquire_owned()).await {
+            Ok(Ok(p)) => Ok(p),
+            _ => Err(ApiError::busy(
+                axum::http::StatusCode::SERVICE_UNAVAILABLE,
+                "compute_pool_full",
+                format!(
+                    "all {} compute slots are busy; retry later",
+                    self.config.max_concurrent_searches
+                ),
+            )),
+        }
+    }
+
+    /// Runs CPU-heavy work on the blocking pool, holding a compute slot,
+    /// bounded by the request timeout.
+    pub async fn compute<T: Send + 'static>(
+        &self,
+        f: impl FnOnce() -> Result<T, ApiError> + Send + 'static,
+    ) -> Result<T, ApiError> {
+        let permit = self.compute_slot().await?;
+        let job = tokio::task::spawn_blocking(move || {
+            let _permit = permit;
+            f()
+        });
+        match tokio::time::timeout(Duration::from_secs(self.config.request_timeout_s), job).await {
+            Ok(Ok(r)) => r,
+            Ok(Err(e)) => Err(ApiError::internal(format!("the computation failed: {e}"))),
+            Err(_) => Err(ApiError::busy(
+                axum::http::StatusCode::SERVICE_UNAVAILABLE,
+                "timeout",
+                format!(
+                    "the request took longer than {} s",
+                    self.config.request_timeout_s
+                ),
+            )),
+        }
+    }
+}

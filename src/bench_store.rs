@@ -1,0 +1,396 @@
+//! `heatseek bench store`: figures of the store and the library.
+//!
+//! ```text
+//! heatseek bench store --data DIR [--json]          an existing store
+//! heatseek bench store --synthetic 100000 [--json]  a fresh store of synthetic shapes
+//! ```
+//! Reports the encoded size of each shape's values (record, summary,
+//! encoding) as a distribution and by mesh size, the rate at which shapes are
+//! re-encoded from their summaries under a vocabulary (what a retrain does
+//! per shape), and the time to load the in-memory indexes from disk.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::time::Instant;
+
+use heatseek_descriptor::{
+    HksParams, PointSet, ShapeSummary, SigmaRule, SignatureParams, Vocabulary, VocabularyParams,
+};
+use heatseek_ingest::{reencode, Library, Method};
+use heatseek_mesh::{MeshStats, RepairReport};
+use heatseek_spectral::rng::SplitMix64;
+use heatseek_store::{Encoding, ShapeRecord, SledStore, SpectrumInfo, Store, VocabularyRecord};
+use rayon::prelude::*;
+use serde_json::json;
+
+use crate::config::Config;
+
+#[derive(clap::Args)]
+pub struct StoreArgs {
+    /// An existing store.
+    #[arg(long, conflicts_with = "synthetic")]
+    data: Option<PathBuf>,
+    /// Build a fresh store of this many synthetic shapes (in a temporary
+    /// folder) and measure it.
+    #[arg(long)]
+    synthetic: Option<usize>,
+    /// Words of the synthetic vocabulary.
+    #[arg(long, default_value_t = 48)]
+    words: usize,
+    /// Repetitions (medians are reported).
+    #[arg(long, default_value_t = 3)]
+    repeat: usize,
+    /// Also run a full retrain (train, re-encode every shape, write, switch)
+    /// on the store and time it.
+    #[arg(long)]
+    retrain: bool,
+    #[arg(long)]
+    json: bool,
+}
+
+/// Uniform on [0, 1).
+fn unit(rng: &mut SplitMix64) -> f64 {
+    (rng.uniform_pm1() + 1.0) / 2.0
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn percentile(sorted: &[usize], p: f64) -> usize {
+    sorted[((sorted.len() - 1) as f64 * p).round() as usize]
+}
+
+pub fn run(args: &StoreArgs) -> anyhow::Result<ExitCode> {
+    let config = Config::load(None)?;
+    let tmp;
+    let path = match (&args.data, args.synthetic) {
+        (Some(d), _) => d.clone(),
+        (None, Some(n)) => {
+            tmp = tempfile::tempdir_in(".")?;
+            let p = tmp.path().join("store");
+            let t = Instant::now();
+            synthesize(&p, n, args.words, &config)?;
+            eprintln!(
+                "wrote {n} synthetic shapes in {:.1} s",
+                t.elapsed().as_secs_f64()
+            );
+            p
+        }
+        (None, None) => anyhow::bail!("give --data DIR or --synthetic N"),
+    };
+    let store = Arc::new(SledStore::open(&path, config.store.clone())?);
+    let dyn_store: Arc<dyn Store> = store.clone();
+    let mut report = serde_json::Map::new();
+
+    // Sizes.
+    let mut sizes = Vec::new();
+    store.scan_shapes(&mut |r| {
+        sizes.push((r.stats.vertices, r.id));
+        Ok(())
+    })?;
+    anyhow::ensure!(!sizes.is_empty(), "the store holds no shapes");
+    let mut totals = Vec::new();
+    let mut rows = Vec::new();
+    for &(v, id) in &sizes {
+        let s = store.record_size(id)?.expect("listed");
+        totals.push(s.total());
+        rows.push((v, s));
+    }
+    let mut sorted = totals.clone();
+    sorted.sort();
+    let kib = |b: usize| b as f64 / 1024.0;
+    println!("## Record sizes ({} shapes)", sizes.len());
+    println!(
+        "total per shape (record + summary + encoding): min {:.1} KiB, median {:.1}, p90 {:.1}, max {:.1} KiB",
+        kib(sorted[0]),
+        kib(percentile(&sorted, 0.5)),
+        kib(percentile(&sorted, 0.9)),
+        kib(*sorted.last().unwrap())
+    );
+    println!("| vertices | shapes | record KiB | summary KiB | encoding KiB | total KiB (median) | max KiB |");
+    println!("|---|---|---|---|---|---|---|");
+    let bins = [
+        (0, 10_000),
+        (10_000, 30_000),
+        (30_000, 60_000),
+        (60_000, usize::MAX),
+    ];
+    let mut by_bin = Vec::new();
+    for (lo, hi) in bins {
+        let mut sel: Vec<_> = rows.iter().filter(|(v, _)| *v >= lo && *v < hi).collect();
+        if sel.is_empty() {
+            continue;
+        }
+        sel.sort_by_key(|(_, s)| s.total());
+        let m = sel[sel.len() / 2].1;
+        let max = sel.last().unwrap().1.total();
+        let label = if hi == usize::MAX {
+            format!("≥ {lo}")
+        } else {
+            format!("{lo}–{hi}")
+        };
+        println!(
+            "| {label} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} |",
+            sel.len(),
+            kib(m.record),
+            kib(m.summary),
+            kib(m.encoding),
+            kib(m.total()),
+            kib(max)
+        );
+        by_bin.push(json!({"vertices": label, "shapes": sel.len(), "median_bytes": m.total(), "max_bytes": max}));
+    }
+    report.insert(
+        "sizes".into(),
+        json!({"min": sorted[0], "median": percentile(&sorted, 0.5),
+        "p90": percentile(&sorted, 0.9), "max": sorted.last(), "by_vertices": by_bin}),
+    );
+    println!(
+        "on disk: {:.1} MiB",
+        store.size_on_disk()? as f64 / (1 << 20) as f64
+    );
+
+    // Index load.
+    let mut loads = Vec::new();
+    let mut stats = None;
+    for _ in 0..args.repeat.max(1) {
+        let t = Instant::now();
+        let lib = Library::open(
+            dyn_store.clone(),
+            config.pipeline.clone(),
+            config.vocabulary.clone(),
+        )?;
+        loads.push(t.elapsed().as_secs_f64());
+        stats = Some(lib.stats());
+    }
+    let stats = stats.unwrap();
+    let load = median(&mut loads);
+    println!(
+        "\n## Index load\n{} shapes, vocabulary {:?}: {:.3} s (median of {}), {:.1} MiB of index",
+        stats.shapes,
+        stats.vocabulary,
+        load,
+        loads.len(),
+        stats.index_bytes as f64 / (1 << 20) as f64
+    );
+    report.insert("load_s".into(), json!(load));
+    report.insert("index_bytes".into(), json!(stats.index_bytes));
+
+    // Re-encoding from summaries (in memory: the CPU cost a retrain pays per
+    // shape, apart from reading and writing the store).
+    let vocab = match store.current_vocabulary()? {
+        Some(v) => store.vocabulary(v)?.expect("current"),
+        None => anyhow::bail!("the store has no vocabulary; run `heatseek retrain` first"),
+    };
+    let mut summaries = Vec::new();
+    // (A synthetic store's tiny placeholder summaries are left out.)
+    store.scan_summaries(&mut |_, s| {
+        if s.len() > 1 {
+            summaries.push(s);
+        }
+        Ok(())
+    })?;
+    let threads = rayon::current_num_threads();
+    for (label, parallel) in [("1 thread", false), ("all threads", true)] {
+        let mut rates = Vec::new();
+        for _ in 0..args.repeat.max(1) {
+            let t = Instant::now();
+            let n = if parallel {
+                summaries
+                    .par_iter()
+                    .map(|s| reencode(s, &vocab.vocabulary, vocab.ssbof_time).map(|_| 1usize))
+                    .sum::<Result<usize, _>>()?
+            } else {
+                summaries
+                    .iter()
+                    .map(|s| reencode(s, &vocab.vocabulary, vocab.ssbof_time).map(|_| 1usize))
+                    .sum::<Result<usize, _>>()?
+            };
+            rates.push(n as f64 / t.elapsed().as_secs_f64());
+        }
+        let rate = median(&mut rates);
+        let words = vocab.vocabulary.words();
+        let k_median = {
+            let mut k: Vec<f64> = summaries
+                .iter()
+                .map(|s| s.eigenvalues.len() as f64)
+                .collect();
+            median(&mut k)
+        };
+        println!(
+            "re-encode at V = {words} ({label}{}): {:.0} shapes/s (median of {}; S = {}, median k' = {k_median})",
+            if parallel { format!(", {threads}") } else { String::new() },
+            rate,
+            rates.len(),
+            summaries[0].len(),
+        );
+        report.insert(
+            format!(
+                "reencode_per_s_{}",
+                if parallel { "parallel" } else { "serial" }
+            ),
+            json!(rate),
+        );
+    }
+    if args.retrain {
+        let lib = Library::open(
+            dyn_store.clone(),
+            config.pipeline.clone(),
+            config.vocabulary.clone(),
+        )?;
+        let mut marks = Vec::new();
+        let t = Instant::now();
+        let v = lib.retrain_with_hook(&Default::default(), &mut |step| {
+            marks.push((step.to_string(), t.elapsed().as_secs_f64()))
+        })?;
+        let total = t.elapsed().as_secs_f64();
+        let at = |name: &str| marks.iter().find(|m| m.0 == name).map_or(0.0, |m| m.1);
+        let encode = at("encoded") - at("trained");
+        println!(
+            "retrain of {} shapes: train {:.2} s, re-encode + write {:.2} s ({:.0} shapes/s), switch {:.2} s, total {:.2} s → vocabulary {}",
+            lib.len(),
+            at("trained"),
+            encode,
+            lib.len() as f64 / encode.max(1e-9),
+            at("switched") - at("encoded"),
+            total,
+            v.version
+        );
+        report.insert(
+            "retrain_reencode_per_s".into(),
+            json!(lib.len() as f64 / encode.max(1e-9)),
+        );
+    }
+    // A search, to show the loaded index answers.
+    let lib = Library::open(
+        dyn_store,
+        config.pipeline.clone(),
+        config.vocabulary.clone(),
+    )?;
+    let id = sizes[0].1;
+    let t = Instant::now();
+    let r = lib.similar(id, Method::Ssbof, 10, None)?;
+    println!(
+        "similar({id}, ssbof, k = 10) over {} shapes: {:.2} ms",
+        lib.len(),
+        t.elapsed().as_secs_f64() * 1e3
+    );
+    anyhow::ensure!(!r.matches.is_empty() || lib.len() == 1);
+    if args.json {
+        println!("{}", serde_json::Value::Object(report));
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// A store of `n` shapes with realistic records and encodings (random
+/// vectors of the real lengths) and small summaries (the load does not read
+/// them; re-encoding cost depends on S and k', set to the defaults).
+fn synthesize(
+    path: &std::path::Path,
+    n: usize,
+    words: usize,
+    config: &Config,
+) -> anyhow::Result<()> {
+    let store = SledStore::open(path, config.store.clone())?;
+    let sig = SignatureParams::Hks(HksParams::default());
+    let d = sig.dim();
+    let mut rng = SplitMix64::new(7);
+    let v = store.next_vocabulary_version()?;
+    let centers: Vec<f64> = (0..words * d).map(|_| unit(&mut rng)).collect();
+    store.put_vocabulary(&VocabularyRecord {
+        version: v,
+        vocabulary: Vocabulary {
+            centers: PointSet {
+                dim: d,
+                data: centers,
+            },
+            sigma: 0.1,
+            sigma_rule: SigmaRule::ClusterSize,
+            signature: sig.clone(),
+            training_points: 0,
+            inertia: 0.0,
+        },
+        params: VocabularyParams {
+            words,
+            ..VocabularyParams::default()
+        },
+        ssbof_time: config.pipeline.ssbof_time,
+        trained_on: n as u64,
+        created_ms: heatseek_store::now_ms(),
+        train_ms: 0.0,
+    })?;
+    store.set_current_vocabulary(v)?;
+    let (s, k) = (config.pipeline.summary.points, 150);
+    let summary_of = |rng: &mut SplitMix64| ShapeSummary {
+        signature: sig.clone(),
+        areas: (0..s).map(|_| unit(rng) as f32 / s as f32).collect(),
+        descriptors: (0..s * d).map(|_| unit(rng) as f32).collect(),
+        eigenvalues: (0..k).map(|j| j as f64 * 1e-3).collect(),
+        spectral: (0..s * k).map(|_| unit(rng) as f32 - 0.5).collect(),
+    };
+    // Full-size summaries for a few hundred shapes (what the re-encoding
+    // rate is measured on), tiny ones for the rest to keep the disk small.
+    let tiny = ShapeSummary {
+        signature: sig.clone(),
+        areas: vec![1.0],
+        descriptors: vec![0.5; d],
+        eigenvalues: vec![0.0],
+        spectral: vec![1.0],
+    };
+    let packed = words * (words + 1) / 2;
+    let mut batch = Vec::with_capacity(1000);
+    for id in 1..=n as u64 {
+        let record = ShapeRecord {
+            id,
+            name: format!("synthetic-{id:06}"),
+            file_name: Some(format!("synthetic-{id:06}.obj")),
+            format: "obj".into(),
+            content_hash: format!("{:064x}", rng.next_u64()),
+            upload_bytes: 1 << 20,
+            upload_kept: false,
+            created_ms: heatseek_store::now_ms(),
+            collection: None,
+            stats: MeshStats {
+                vertices: 50_000,
+                faces: 100_000,
+                components: 1,
+                boundary_edges: 0,
+                non_manifold_edges: 0,
+                area: 1.0,
+                bbox_min: [0.0; 3],
+                bbox_max: [1.0; 3],
+                diagonal: 3f64.sqrt(),
+            },
+            repair: RepairReport::default(),
+            spectrum: SpectrumInfo {
+                eigenpairs: 200,
+                lambda_max: 1.0,
+                residual: 1e-12,
+                verified: true,
+            },
+            shape_dna: (0..config.pipeline.shape_dna)
+                .map(|i| i as f32 + unit(&mut rng) as f32)
+                .collect(),
+        };
+        let encoding = Encoding {
+            bof: (0..words).map(|_| unit(&mut rng) as f32).collect(),
+            ssbof: (0..packed).map(|_| unit(&mut rng) as f32).collect(),
+        };
+        let summary = if id <= 500 {
+            summary_of(&mut rng)
+        } else {
+            tiny.clone()
+        };
+        batch.push((record, summary, Some((v, encoding))));
+        if batch.len() == 1000 {
+            store.bench_import(&batch)?;
+            batch.clear();
+        }
+    }
+    store.bench_import(&batch)?;
+    store.flush()?;
+    Ok(())
+}

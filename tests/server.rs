@@ -1,0 +1,715 @@
+//! End-to-end: the real `heatseek serve` binary on an ephemeral loopback
+//! port, over HTTP. A library of 30 generated shapes in four classes and six
+//! formats is uploaded, a vocabulary trained, and searches by deformed,
+//! remeshed copies must find their class at the top; then similar-by-id,
+//! the original file, delete, metrics, the OpenAPI document, and a restart
+//! that gives identical answers. Bad input of every kind gets its status and
+//! JSON error and loses nothing.
+
+mod common;
+
+use std::io::{Read, Write};
+use std::net::TcpStream;
+use std::time::{Duration, Instant};
+
+use common::{call, get, multipart, Server};
+use heatseek_mesh::shapes::{bent, capsule, ellipsoid, icosphere, rotation, torus, transformed};
+use heatseek_mesh::write::{self, GltfOptions, PlyEncoding};
+use heatseek_mesh::Mesh;
+use serde_json::Value;
+
+fn class(name: &str) -> &str {
+    name.split('-').next().unwrap()
+}
+
+/// 30 shapes: capsules bent into different poses, tori and ellipsoids in
+/// different rigid poses and sizes (some mildly bent), spheres of several
+/// sizes and resolutions.
+fn library() -> Vec<(String, Mesh)> {
+    let mut out = Vec::new();
+    let c = capsule(0.3, 1.6, 3);
+    for (i, r) in [f64::INFINITY, 4.0, 2.5, 1.8, 1.4, 3.0, 2.0, 6.0]
+        .iter()
+        .enumerate()
+    {
+        let m = transformed(
+            &bent(&c, *r),
+            rotation([1.0, i as f64, 0.5], i as f64),
+            1.0 + 0.3 * i as f64,
+            [i as f64, 0.0, 0.0],
+        );
+        out.push((format!("capsule-{i}"), m));
+    }
+    let t = torus(1.0, 0.3, 40, 12);
+    for i in 0..8 {
+        let f = i as f64;
+        let base = if i % 3 == 2 {
+            bent(&t, 6.0 + f)
+        } else {
+            t.clone()
+        };
+        out.push((
+            format!("torus-{i}"),
+            transformed(
+                &base,
+                rotation([0.3, 1.0, f], 0.7 * f),
+                0.5 + 0.4 * f,
+                [0.0, f, 0.0],
+            ),
+        ));
+    }
+    let e = ellipsoid(1.0, 0.6, 0.35, 3);
+    for i in 0..7 {
+        let f = i as f64;
+        out.push((
+            format!("ellipsoid-{i}"),
+            transformed(&e, rotation([f, 1.0, 0.2], 1.1 * f), 0.3 + 0.5 * f, [f; 3]),
+        ));
+    }
+    for i in 0..7 {
+        let f = i as f64;
+        let s = icosphere(1.0, if i % 2 == 0 { 3 } else { 2 });
+        out.push((
+            format!("sphere-{i}"),
+            transformed(&s, rotation([1.0, 0.0, 0.0], f), 0.2 + f, [0.0; 3]),
+        ));
+    }
+    out
+}
+
+/// (file name, content type, bytes) in one of six formats.
+fn encode(name: &str, m: &Mesh, i: usize) -> (String, &'static str, Vec<u8>) {
+    match i % 6 {
+        0 => (format!("{name}.obj"), "model/obj", write::obj(m)),
+        1 => (
+            format!("{name}.off"),
+            "application/octet-stream",
+            write::off(m),
+        ),
+        2 => (
+            format!("{name}.ply"),
+            "application/octet-stream",
+            write::ply(m, PlyEncoding::BinaryLittleEndian, false),
+        ),
+        3 => (format!("{name}.stl"), "model/stl", write::stl_binary(m)),
+        4 => (
+            format!("{name}.glb"),
+            "model/gltf-binary",
+            write::glb(m, &GltfOptions::default()),
+        ),
+        _ => (
+            format!("{name}.gltf"),
+            "model/gltf+json",
+            write::gltf_embedded(m, &GltfOptions::default()),
+        ),
+    }
+}
+
+fn names(matches: &Value) -> Vec<String> {
+    matches
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m["name"].as_str().unwrap().to_string())
+        .collect()
+}
+
+fn post_json(url: &str, bytes: &[u8], ct: &str) -> (u16, Value) {
+    let a = call("POST", url, Some((bytes, ct)), &[]);
+    (a.status, a.json())
+}
+
+#[test]
+fn upload_retrain_search_delete_and_restart() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let server = Server::start(&data, &[]);
+    let shapes = library();
+    let mut originals = Vec::new();
+    let mut ids = std::collections::HashMap::new();
+
+    // Uploads: raw bodies (format from the extension in ?name=, from the
+    // Content-Type, or from ?format=), and one multipart body of six files.
+    for (i, (name, mesh)) in shapes.iter().enumerate().take(24) {
+        let (file, ct, bytes) = encode(name, mesh, i);
+        let url = match i % 3 {
+            0 => server.url(&format!(
+                "/shapes?name={file}&wait=true&collection={}",
+                class(name)
+            )),
+            1 => server.url(&format!(
+                "/shapes?name={name}&filename={file}&wait=true&collection={}",
+                class(name)
+            )),
+            _ => server.url(&format!(
+                "/shapes?name={name}&format={}&wait=true&collection={}",
+                file.rsplit('.').next().unwrap(),
+                class(name)
+            )),
+        };
+        let (status, body) = post_json(&url, &bytes, ct);
+        assert_eq!(status, 200, "{name}: {body}");
+        assert_eq!(body["task"]["status"], "succeeded", "{body}");
+        let stages: Vec<&str> = body["task"]["stages"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|s| s["name"].as_str().unwrap())
+            .collect();
+        assert_eq!(
+            stages,
+            ["load", "laplacian", "eigen", "signature", "summary"]
+        );
+        ids.insert(name.clone(), body["shape"].as_u64().unwrap());
+        originals.push((name.clone(), bytes));
+    }
+    let rest: Vec<(String, &'static str, Vec<u8>)> = shapes[24..]
+        .iter()
+        .enumerate()
+        .map(|(i, (n, m))| encode(n, m, i))
+        .collect();
+    let files: Vec<(&str, &str, &[u8])> = rest
+        .iter()
+        .map(|(f, _, b)| ("files", f.as_str(), b.as_slice()))
+        .collect();
+    let (body, ct) = multipart(&files);
+    let (status, many) = post_json(&server.url("/shapes?collection=sphere"), &body, &ct);
+    assert_eq!(status, 202, "{many}");
+    let tasks = many["tasks"].as_array().unwrap();
+    assert_eq!(tasks.len(), 6);
+    for (t, (file, _, _)) in tasks.iter().zip(&rest) {
+        assert_eq!(t["task"]["status"], "enqueued");
+        let id = t["task"]["id"].as_u64().unwrap();
+        let deadline = Instant::now() + Duration::from_secs(120);
+        let task = loop {
+            let task = get(&server.url(&format!("/tasks/{id}"))).json();
+            if task["status"] == "succeeded" || task["status"] == "failed" {
+                break task;
+            }
+            assert!(Instant::now() < deadline, "task {id} not done");
+            std::thread::sleep(Duration::from_millis(50));
+        };
+        assert_eq!(task["status"], "succeeded", "{task}");
+        let name = file.rsplit_once('.').unwrap().0.to_string();
+        ids.insert(name, t["shape"].as_u64().unwrap());
+    }
+    let listing = get(&server.url("/shapes?limit=7")).json();
+    assert_eq!(listing["total"], 30);
+    assert_eq!(listing["results"].as_array().unwrap().len(), 7);
+    let next = listing["next"].as_u64().unwrap();
+    let page2 = get(&server.url(&format!("/shapes?limit=100&after={next}"))).json();
+    assert_eq!(page2["results"].as_array().unwrap().len(), 23);
+    assert!(page2["next"].is_null());
+    let done = get(&server.url("/tasks?status=succeeded&limit=100")).json();
+    assert_eq!(done["results"].as_array().unwrap().len(), 30);
+
+    // Before a vocabulary: 409 for the bags, with how to train one; Shape
+    // DNA answers.
+    let capsule_id = ids["capsule-0"];
+    let a = get(&server.url(&format!("/shapes/{capsule_id}/similar")));
+    assert_eq!(a.status, 409);
+    assert_eq!(a.error_code(), "no_vocabulary");
+    assert!(a.json()["error"]["message"]
+        .as_str()
+        .unwrap()
+        .contains("/vocabulary/retrain"));
+    let dna = get(&server.url(&format!("/shapes/{capsule_id}/similar?method=shapedna&k=3"))).json();
+    assert_eq!(dna["method"], "shapedna");
+    assert_eq!(dna["matches"].as_array().unwrap().len(), 3);
+    let voc = get(&server.url("/vocabulary")).json();
+    assert!(voc["current"].is_null());
+    assert_eq!(voc["shapes"], 30);
+
+    let (status, trained) = post_json(
+        &server.url("/vocabulary/retrain?wait=true"),
+        b"{\"words\": 32}",
+        "application/json",
+    );
+    assert_eq!(status, 200, "{trained}");
+    assert_eq!(trained["task"]["status"], "succeeded", "{trained}");
+    let version = trained["task"]["vocabulary"].as_u64().unwrap();
+    let voc = get(&server.url("/vocabulary")).json();
+    assert_eq!(voc["current"]["version"], version);
+    assert_eq!(voc["current"]["words"], 32);
+    assert_eq!(voc["current"]["trained_on"], 30);
+    assert_eq!(voc["added_since"], 0);
+
+    // Search by deformed, remeshed copies: their class at the top.
+    let queries = [
+        (
+            "capsule",
+            transformed(
+                &bent(&capsule(0.3, 1.6, 4), 2.2),
+                rotation([0.0, 1.0, 1.0], 2.0),
+                7.0,
+                [1.0; 3],
+            ),
+        ),
+        (
+            "torus",
+            transformed(
+                &bent(&torus(1.0, 0.3, 56, 18), 5.0),
+                rotation([1.0, 1.0, 0.0], 0.4),
+                3.0,
+                [0.0; 3],
+            ),
+        ),
+    ];
+    let mut search_answers = Vec::new();
+    for (want, mesh) in &queries {
+        for method in ["ssbof", "bof"] {
+            let (status, r) = post_json(
+                &server.url(&format!("/search?k=3&method={method}&name=query.off")),
+                &write::off(mesh),
+                "application/octet-stream",
+            );
+            assert_eq!(status, 200, "{r}");
+            assert_eq!(r["method"], method);
+            assert_eq!(r["vocabulary"], version);
+            assert!(r["took_ms"].as_f64().unwrap() > 0.0);
+            assert_eq!(r["query"]["format"], "off");
+            assert_eq!(r["query"]["mesh"]["vertices"], mesh.vertices.len());
+            let top = names(&r["matches"]);
+            assert_eq!(top.len(), 3);
+            assert!(
+                top.iter().all(|n| class(n) == *want),
+                "{method}: {want} query → {top:?}"
+            );
+            let d: Vec<f64> = r["matches"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|m| m["distance"].as_f64().unwrap())
+                .collect();
+            assert!(d.windows(2).all(|w| w[0] <= w[1]));
+            search_answers.push(r["matches"].clone());
+        }
+    }
+    // k as large as the library ranks all of it; a collection filter.
+    let all = get(&server.url(&format!("/shapes/{capsule_id}/similar?k=1000"))).json();
+    assert_eq!(all["matches"].as_array().unwrap().len(), 29);
+    assert!(
+        names(&all["matches"])
+            .iter()
+            .take(3)
+            .all(|n| class(n) == "capsule"),
+        "{all}"
+    );
+    let tori = get(&server.url(&format!(
+        "/shapes/{capsule_id}/similar?k=100&collection=torus"
+    )))
+    .json();
+    assert_eq!(tori["matches"].as_array().unwrap().len(), 8);
+    assert!(names(&tori["matches"]).iter().all(|n| class(n) == "torus"));
+
+    // The original file comes back byte for byte, with its content type.
+    let (name, bytes) = &originals[4];
+    let model = get(&server.url(&format!("/shapes/{}/model", ids[name])));
+    assert_eq!(model.status, 200);
+    assert_eq!(&model.bytes, bytes);
+    assert_eq!(model.content_type, "model/gltf-binary");
+    let shape = get(&server.url(&format!("/shapes/{}", ids[name]))).json();
+    assert_eq!(shape["name"], *name);
+    assert_eq!(shape["format"], "glb");
+    assert_eq!(shape["collection"], class(name));
+    assert!(shape["mesh"]["vertices"].as_u64().unwrap() > 100);
+
+    // Delete.
+    let victim = ids["ellipsoid-6"];
+    let a = call(
+        "DELETE",
+        &server.url(&format!("/shapes/{victim}")),
+        None,
+        &[],
+    );
+    assert_eq!(a.status, 200);
+    assert_eq!(a.json()["deleted"]["id"], victim);
+    assert_eq!(get(&server.url(&format!("/shapes/{victim}"))).status, 404);
+    assert_eq!(
+        get(&server.url(&format!("/shapes/{victim}/similar"))).status,
+        404
+    );
+    assert_eq!(
+        call(
+            "DELETE",
+            &server.url(&format!("/shapes/{victim}")),
+            None,
+            &[]
+        )
+        .status,
+        404
+    );
+    let all = get(&server.url(&format!("/shapes/{}/similar?k=1000", ids["ellipsoid-0"]))).json();
+    assert_eq!(all["matches"].as_array().unwrap().len(), 28);
+    assert!(all["matches"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|m| m["id"] != victim));
+
+    // Operations.
+    let metrics = get(&server.url("/metrics"));
+    let text = String::from_utf8(metrics.bytes.clone()).unwrap();
+    assert!(text.contains("heatseek_http_requests_total"), "{text}");
+    assert!(
+        text.lines()
+            .any(|l| l.starts_with("heatseek_pipeline_stage_seconds_count")
+                && l.contains("stage=\"eigen\"")
+                && l.ends_with(" 30")),
+        "{text}"
+    );
+    assert!(text.contains("heatseek_shapes 29"), "{text}");
+    let api = get(&server.url("/openapi.json")).json();
+    assert!(api["openapi"].as_str().unwrap().starts_with("3."));
+    for path in [
+        "/shapes",
+        "/shapes/{id}",
+        "/shapes/{id}/model",
+        "/shapes/{id}/similar",
+        "/search",
+        "/tasks",
+        "/tasks/{id}",
+        "/vocabulary",
+        "/vocabulary/retrain",
+        "/health",
+        "/metrics",
+        "/openapi.json",
+    ] {
+        assert!(
+            api["paths"][path].is_object(),
+            "{path} missing from the OpenAPI document"
+        );
+    }
+    let before: Vec<Value> = ["capsule-3", "torus-5", "sphere-2"]
+        .iter()
+        .map(|n| {
+            get(&server.url(&format!("/shapes/{}/similar?k=10", ids[*n]))).json()["matches"].clone()
+        })
+        .collect();
+    server.stop();
+
+    // Restart: identical answers from the store on disk.
+    let server = Server::start(&data, &[]);
+    let after: Vec<Value> = ["capsule-3", "torus-5", "sphere-2"]
+        .iter()
+        .map(|n| {
+            get(&server.url(&format!("/shapes/{}/similar?k=10", ids[*n]))).json()["matches"].clone()
+        })
+        .collect();
+    assert_eq!(before, after);
+    let mut i = 0;
+    for (_, mesh) in &queries {
+        for method in ["ssbof", "bof"] {
+            let (_, r) = post_json(
+                &server.url(&format!("/search?k=3&method={method}&format=off")),
+                &write::off(mesh),
+                "application/octet-stream",
+            );
+            assert_eq!(r["matches"], search_answers[i]);
+            i += 1;
+        }
+    }
+    assert_eq!(get(&server.url("/health")).json()["shapes"], 29);
+}
+
+/// Sends a request head declaring `length` bytes, then only a little of the
+/// body, and reads the status line: the server must answer without reading
+/// the rest.
+fn declared_length_status(base: &str, path: &str, length: u64) -> u16 {
+    let addr = base.strip_prefix("http://").unwrap();
+    let mut s = TcpStream::connect(addr).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+    write!(
+        s,
+        "POST {path} HTTP/1.1\r\nHost: {addr}\r\nAuthorization: Bearer admin-secret\r\nContent-Type: application/octet-stream\r\nContent-Length: {length}\r\n\r\n"
+    )
+    .unwrap();
+    let _ = s.write_all(&[b'v'; 4096]);
+    let mut buf = [0u8; 1024];
+    let n = s.read(&mut buf).unwrap();
+    let head = String::from_utf8_lossy(&buf[..n]);
+    head.split_whitespace().nth(1).unwrap().parse().unwrap()
+}
+
+/// Sends a chunked body (no declared length) of `n` bytes and reads the
+/// status line.
+fn chunked_status(base: &str, path: &str, n: usize) -> u16 {
+    let addr = base.strip_prefix("http://").unwrap();
+    let mut s = TcpStream::connect(addr).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(30))).unwrap();
+    let mut req = format!(
+        "POST {path} HTTP/1.1\r\nHost: {addr}\r\nAuthorization: Bearer admin-secret\r\nContent-Type: application/octet-stream\r\nTransfer-Encoding: chunked\r\n\r\n{n:x}\r\n"
+    )
+    .into_bytes();
+    req.extend(std::iter::repeat_n(b' ', n));
+    req.extend_from_slice(b"\r\n0\r\n\r\n");
+    s.write_all(&req).unwrap();
+    let mut buf = [0u8; 1024];
+    let k = s.read(&mut buf).unwrap();
+    let head = String::from_utf8_lossy(&buf[..k]);
+    assert!(
+        head.contains("payload_too_large") || !head.contains("\r\n\r\n{"),
+        "{head}"
+    );
+    head.split_whitespace().nth(1).unwrap().parse().unwrap()
+}
+
+#[test]
+fn bad_input_gets_its_status_and_json_error_and_loses_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let server = Server::start(
+        &data,
+        &[
+            ("HEATSEEK_SERVER__ADMIN_KEY", "admin-secret"),
+            ("HEATSEEK_SERVER__READ_KEY", "read-secret"),
+            ("HEATSEEK_SERVER__MAX_BODY_BYTES", "2000000"),
+        ],
+    );
+    let admin = [("Authorization", "Bearer admin-secret")];
+    let reader = [("Authorization", "Bearer read-secret")];
+    let good = write::obj(&icosphere(1.0, 3));
+    let a = call(
+        "POST",
+        &server.url("/shapes?name=good.obj&wait=true"),
+        Some((&good, "model/obj")),
+        &admin,
+    );
+    assert_eq!(a.status, 200, "{}", String::from_utf8_lossy(&a.bytes));
+    let good_id = a.json()["shape"].as_u64().unwrap();
+
+    // Every broken file of the loader's table, uploaded and searched.
+    for case in heatseek_mesh::testdata::broken_inputs() {
+        let name = case.name.map_or(String::new(), |n| format!("?name={n}"));
+        let want = match case.code {
+            "empty_input" => 400,
+            "unknown_format" => 415,
+            "too_many_vertices" | "too_many_faces" => 413,
+            _ => 422,
+        };
+        let a = call(
+            "POST",
+            &server.url(&format!("/shapes{name}")),
+            Some((&case.bytes, "application/octet-stream")),
+            &admin,
+        );
+        assert_eq!(
+            a.status,
+            want,
+            "{}: {}",
+            case.what,
+            String::from_utf8_lossy(&a.bytes)
+        );
+        let code = a.error_code();
+        let expected = if case.code == "empty_input" {
+            "empty_body"
+        } else {
+            case.code
+        };
+        assert_eq!(code, expected, "{}", case.what);
+        let s = call(
+            "POST",
+            &server.url(&format!(
+                "/search{name}{}method=shapedna",
+                if name.is_empty() { "?" } else { "&" }
+            )),
+            Some((&case.bytes, "application/octet-stream")),
+            &reader,
+        );
+        assert_eq!(
+            s.status,
+            want,
+            "search {}: {}",
+            case.what,
+            String::from_utf8_lossy(&s.bytes)
+        );
+    }
+    // A mesh too coarse for the spectrum.
+    let coarse = write::off(&icosphere(1.0, 1));
+    let a = call(
+        "POST",
+        &server.url("/shapes?name=coarse.off"),
+        Some((&coarse, "application/octet-stream")),
+        &admin,
+    );
+    assert_eq!(a.status, 422);
+    assert_eq!(a.error_code(), "mesh_too_small");
+    // Unknown formats: by parameter and by content type.
+    let a = call(
+        "POST",
+        &server.url("/shapes?format=dwg"),
+        Some((&good, "application/octet-stream")),
+        &admin,
+    );
+    assert_eq!((a.status, a.error_code().as_str()), (415, "unknown_format"));
+    let a = call(
+        "POST",
+        &server.url("/shapes"),
+        Some((&good, "image/png")),
+        &admin,
+    );
+    assert_eq!((a.status, a.error_code().as_str()), (415, "unknown_format"));
+    // Malformed multipart bodies.
+    let a = call(
+        "POST",
+        &server.url("/shapes"),
+        Some((b"--nope\r\ngarbage", "multipart/form-data; boundary=nope")),
+        &admin,
+    );
+    assert_eq!(
+        (a.status, a.error_code().as_str()),
+        (400, "malformed_multipart")
+    );
+    let a = call(
+        "POST",
+        &server.url("/shapes"),
+        Some((b"x", "multipart/form-data")),
+        &admin,
+    );
+    assert_eq!(
+        (a.status, a.error_code().as_str()),
+        (400, "malformed_multipart")
+    );
+    // Too large: a declared 1 GB body is refused before it is read, and a
+    // body over the limit without a declared length as well.
+    for path in ["/shapes", "/search"] {
+        assert_eq!(
+            declared_length_status(&server.base, path, 1 << 30),
+            413,
+            "{path}"
+        );
+    }
+    assert_eq!(
+        chunked_status(&server.base, "/shapes?name=big.obj", 2_000_001),
+        413
+    );
+    assert_eq!(
+        chunked_status(
+            &server.base,
+            "/search?name=big.obj&method=shapedna",
+            2_000_001
+        ),
+        413
+    );
+    // Bad parameters and routes.
+    let a = call(
+        "GET",
+        &server.url(&format!("/shapes/{good_id}/similar?method=magic")),
+        None,
+        &reader,
+    );
+    assert_eq!((a.status, a.error_code().as_str()), (400, "unknown_method"));
+    let a = call(
+        "GET",
+        &server.url(&format!("/shapes/{good_id}/similar?k=many")),
+        None,
+        &reader,
+    );
+    assert_eq!(
+        (a.status, a.error_code().as_str()),
+        (400, "invalid_parameter")
+    );
+    let a = call("GET", &server.url("/shapes/abc"), None, &reader);
+    assert_eq!((a.status, a.error_code().as_str()), (400, "invalid_id"));
+    let a = call("GET", &server.url("/tasks?status=sleeping"), None, &reader);
+    assert_eq!(
+        (a.status, a.error_code().as_str()),
+        (400, "invalid_parameter")
+    );
+    let a = call("GET", &server.url("/no/such/route"), None, &reader);
+    assert_eq!(
+        (a.status, a.error_code().as_str()),
+        (404, "route_not_found")
+    );
+    let a = call("PUT", &server.url("/shapes"), None, &admin);
+    assert_eq!(
+        (a.status, a.error_code().as_str()),
+        (405, "method_not_allowed")
+    );
+    let a = call(
+        "POST",
+        &server.url("/vocabulary/retrain"),
+        Some((b"{\"words\": 1}", "application/json")),
+        &admin,
+    );
+    assert_eq!(
+        (a.status, a.error_code().as_str()),
+        (400, "invalid_parameter")
+    );
+    let a = call(
+        "POST",
+        &server.url("/vocabulary/retrain"),
+        Some((b"{words", "application/json")),
+        &admin,
+    );
+    assert_eq!((a.status, a.error_code().as_str()), (400, "malformed_json"));
+    // Keys: none, wrong, a read key for a write (tiny bodies: a refused
+    // request's body is not read).
+    let good: Vec<u8> = b"v 0 0 0\n".to_vec();
+    let a = call(
+        "POST",
+        &server.url("/shapes?name=x.obj"),
+        Some((&good, "model/obj")),
+        &[],
+    );
+    assert_eq!((a.status, a.error_code().as_str()), (401, "missing_key"));
+    assert_eq!(a.header("www-authenticate"), Some("Bearer"));
+    let a = call(
+        "POST",
+        &server.url("/shapes?name=x.obj"),
+        Some((&good, "model/obj")),
+        &[("Authorization", "Bearer wrong")],
+    );
+    assert_eq!((a.status, a.error_code().as_str()), (403, "invalid_key"));
+    let a = call(
+        "POST",
+        &server.url("/shapes?name=x.obj"),
+        Some((&good, "model/obj")),
+        &reader,
+    );
+    assert_eq!((a.status, a.error_code().as_str()), (403, "invalid_key"));
+    let a = call(
+        "DELETE",
+        &server.url(&format!("/shapes/{good_id}")),
+        None,
+        &reader,
+    );
+    assert_eq!(a.status, 403);
+    let a = call("GET", &server.url("/shapes"), None, &[]);
+    assert_eq!((a.status, a.error_code().as_str()), (401, "missing_key"));
+    let a = call(
+        "GET",
+        &server.url("/shapes"),
+        None,
+        &[("Authorization", "Bearer nope")],
+    );
+    assert_eq!(a.status, 403);
+    assert_eq!(
+        call("GET", &server.url("/shapes"), None, &admin).status,
+        200,
+        "the admin key reads too"
+    );
+    // Searches by bags without a vocabulary.
+    let a = call(
+        "POST",
+        &server.url("/search?name=q.obj"),
+        Some((&good, "model/obj")),
+        &reader,
+    );
+    assert_eq!((a.status, a.error_code().as_str()), (409, "no_vocabulary"));
+
+    // Afterwards: healthy, and exactly the one good shape is stored.
+    let h = get(&server.url("/health"));
+    assert_eq!(h.status, 200);
+    assert_eq!(h.json()["status"], "ok");
+    assert_eq!(h.json()["shapes"], 1);
+    let list = call("GET", &server.url("/shapes"), None, &reader).json();
+    assert_eq!(list["total"], 1);
+    assert_eq!(list["results"][0]["id"], good_id);
+    let failed = call("GET", &server.url("/tasks?status=failed"), None, &reader).json();
+    assert!(
+        failed["results"].as_array().unwrap().is_empty(),
+        "bad uploads were refused, not enqueued"
+    );
+    assert!(h.header("x-request-id").is_some_and(|v| !v.is_empty()));
+}
