@@ -273,6 +273,10 @@ pub async fn serve(
     on_listen: impl FnOnce(SocketAddr),
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> std::io::Result<()> {
+    let mut service = service;
+    // An empty key (an unset variable in a compose file) is no key.
+    service.config.admin_key = service.config.admin_key.filter(|k| !k.trim().is_empty());
+    service.config.read_key = service.config.read_key.filter(|k| !k.trim().is_empty());
     let addr = listen_address(&service.config)
         .map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidInput, e))?;
     if service.config.admin_key.is_none() {
@@ -286,6 +290,9 @@ pub async fn serve(
         mesh: service.mesh,
         compute: Arc::new(tokio::sync::Semaphore::new(
             service.config.max_concurrent_searches.max(1),
+        )),
+        scans: Arc::new(tokio::sync::Semaphore::new(
+            std::thread::available_parallelism().map_or(2, |n| n.get()),
         )),
         config: service.config,
         metrics: service.metrics,

@@ -448,7 +448,7 @@ pub async fn similar(
     let method = parse_method(p.method.as_deref())?;
     let library = s.library.clone();
     let k = p.k.unwrap_or(10);
-    blocking(move || {
+    s.scan(move || {
         let r = library.similar(id, method, k, p.collection.as_deref())?;
         Ok(Json(SearchView::new(
             &r,

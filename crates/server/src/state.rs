@@ -19,6 +19,9 @@ pub struct AppState {
     pub config: ServerConfig,
     /// Slots of the bounded compute pool for request-time mesh processing.
     pub compute: Arc<Semaphore>,
+    /// Slots for index scans (similar-by-id): one per core, so that many
+    /// concurrent searches queue fairly instead of contending for the CPU.
+    pub scans: Arc<Semaphore>,
     pub metrics: Arc<Metrics>,
     /// Shapes after which the worker trains the first vocabulary (0: never).
     pub auto_train_after: usize,
@@ -46,6 +49,30 @@ impl AppState {
                 ),
             )),
         }
+    }
+
+    /// Runs an index scan on the blocking pool, holding a scan slot.
+    pub async fn scan<T: Send + 'static>(
+        &self,
+        f: impl FnOnce() -> Result<T, ApiError> + Send + 'static,
+    ) -> Result<T, ApiError> {
+        let wait = Duration::from_millis(self.config.queue_wait_ms);
+        let permit = match tokio::time::timeout(wait, self.scans.clone().acquire_owned()).await {
+            Ok(Ok(p)) => p,
+            _ => {
+                return Err(ApiError::busy(
+                    axum::http::StatusCode::SERVICE_UNAVAILABLE,
+                    "search_pool_full",
+                    "every search slot is busy; retry later",
+                ))
+            }
+        };
+        tokio::task::spawn_blocking(move || {
+            let _permit = permit;
+            f()
+        })
+        .await
+        .map_err(|e| ApiError::internal(format!("the search failed: {e}")))?
     }
 
     /// Runs CPU-heavy work on the blocking pool, holding a compute slot,

@@ -600,10 +600,7 @@ impl SledStore {
     /// (one flush at the end): for benchmarks that need a large store
     /// quickly. Not for ingestion, which must go through the task queue.
     #[doc(hidden)]
-    pub fn bench_import(
-        &self,
-        shapes: &[BenchShape],
-    ) -> Result<()> {
+    pub fn bench_import(&self, shapes: &[BenchShape]) -> Result<()> {
         let (mut a, mut b, mut c) = (
             sled::Batch::default(),
             sled::Batch::default(),
