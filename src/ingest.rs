@@ -59,39 +59,47 @@ pub fn open_library(config: &Config) -> anyhow::Result<Arc<Library>> {
 pub struct Args {
     /// Mesh files and folders (searched recursively for .obj .gltf .glb .off
     /// .ply .stl). With none, only the tasks already queued are run.
-    paths: Vec<PathBuf>,
+    pub(crate) paths: Vec<PathBuf>,
     #[command(flatten)]
-    store: StoreArgs,
+    pub(crate) store: StoreArgs,
     /// Put every shape in this collection.
     #[arg(long)]
-    collection: Option<String>,
+    pub(crate) collection: Option<String>,
     /// Put each shape in the collection named by its file's folder.
     #[arg(long, conflicts_with = "collection")]
-    collection_from_folder: bool,
+    pub(crate) collection_from_folder: bool,
     /// Ingest files whose content is already in the library again.
     #[arg(long)]
-    allow_duplicates: bool,
+    pub(crate) allow_duplicates: bool,
     /// Uploads acknowledged per transaction.
     #[arg(long, default_value_t = 32)]
-    batch: usize,
-    /// Worker threads (overrides worker.threads).
-    #[arg(long)]
-    workers: Option<usize>,
+    pub(crate) batch: usize,
+    /// Models processed at once (default: one per core; each eigen solve
+    /// then gets cores / jobs threads). With --server: uploads in flight.
+    #[arg(long, visible_alias = "workers")]
+    pub(crate) jobs: Option<usize>,
+    /// Ingest through a running server's API instead of opening the store
+    /// (e.g. http://127.0.0.1:7878).
+    #[arg(long, conflicts_with = "data")]
+    pub(crate) server: Option<String>,
+    /// The server's admin key (also HEATSEEK_KEY).
+    #[arg(long, env = "HEATSEEK_KEY", hide_env_values = true)]
+    pub(crate) key: Option<String>,
     /// Do not train a vocabulary at the end.
     #[arg(long)]
-    no_train: bool,
+    pub(crate) no_train: bool,
     /// Train a new vocabulary at the end even if the current one is fresh.
     #[arg(long, conflicts_with = "no_train")]
-    retrain: bool,
+    pub(crate) retrain: bool,
     /// One JSON event per line on stdout.
     #[arg(long)]
-    json: bool,
+    pub(crate) json: bool,
 }
 
-const EXTENSIONS: [&str; 6] = ["obj", "gltf", "glb", "off", "ply", "stl"];
+pub const EXTENSIONS: [&str; 6] = ["obj", "gltf", "glb", "off", "ply", "stl"];
 
 /// Mesh files under `paths`, each with the root it was found under.
-fn collect(paths: &[PathBuf]) -> anyhow::Result<Vec<(PathBuf, PathBuf)>> {
+pub fn collect(paths: &[PathBuf]) -> anyhow::Result<Vec<(PathBuf, PathBuf)>> {
     fn walk(root: &Path, dir: &Path, out: &mut Vec<(PathBuf, PathBuf)>) -> anyhow::Result<()> {
         let mut entries: Vec<_> = std::fs::read_dir(dir)
             .with_context(|| format!("reading {}", dir.display()))?
@@ -127,6 +135,8 @@ fn collect(paths: &[PathBuf]) -> anyhow::Result<Vec<(PathBuf, PathBuf)>> {
 struct Counts {
     succeeded: usize,
     failed: usize,
+    /// (name, code, message) of each failure.
+    failures: Vec<(String, String, String)>,
 }
 
 fn emit(json: bool, value: serde_json::Value) {
@@ -137,10 +147,14 @@ fn emit(json: bool, value: serde_json::Value) {
 
 pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     let start = Instant::now();
-    let mut config = args.store.config()?;
-    if let Some(w) = args.workers {
-        config.worker.threads = w.max(1);
+    if let Some(url) = &args.server {
+        return crate::remote::ingest(args, url, &collect(&args.paths)?);
     }
+    let mut config = args.store.config()?;
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let jobs = args.jobs.unwrap_or(cores).max(1);
+    config.worker.threads = jobs;
+    config.pipeline.threads = (cores / jobs).max(1);
     // The end of a bulk ingest trains; no vocabulary half-way.
     config.worker.auto_train_after = 0;
     let library = open_library(&config)?;
@@ -163,6 +177,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     let counts = Arc::new(Mutex::new(Counts {
         succeeded: 0,
         failed: 0,
+        failures: Vec::new(),
     }));
     let listener = {
         let (counts, bar, json) = (counts.clone(), progress.clone(), args.json);
@@ -184,6 +199,11 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
                 _ => {
                     c.failed += 1;
                     let e = task.error.clone();
+                    c.failures.push((
+                        t.name.clone(),
+                        e.as_ref().map_or_else(String::new, |e| e.code.clone()),
+                        e.as_ref().map_or_else(String::new, |e| e.message.clone()),
+                    ));
                     if !json {
                         bar.println(format!(
                             "failed: {}: {}",
@@ -209,6 +229,30 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         Some(listener),
     )?;
 
+    // Off a terminal (and without --json), a plain line every 10 s.
+    let ticker = (!args.json && !std::io::IsTerminal::is_terminal(&std::io::stderr())).then(|| {
+        let (bar, stop) = (
+            progress.clone(),
+            Arc::new(std::sync::atomic::AtomicBool::new(false)),
+        );
+        let flag = stop.clone();
+        let handle = std::thread::spawn(move || {
+            let begin = Instant::now();
+            while !flag.load(std::sync::atomic::Ordering::SeqCst) {
+                std::thread::sleep(Duration::from_millis(250));
+                if begin.elapsed().as_millis() % 10_000 < 250 {
+                    let (done, total) = (bar.position(), bar.length().unwrap_or(0));
+                    let rate = done as f64 / begin.elapsed().as_secs_f64().max(1e-9);
+                    let eta = (total.saturating_sub(done)) as f64 / rate.max(1e-9);
+                    eprintln!(
+                        "ingest: {done}/{total} shapes, {rate:.2} shapes/s, eta {:.0} s",
+                        eta
+                    );
+                }
+            }
+        });
+        (stop, handle)
+    });
     // Content already in the library, or already queued, is skipped.
     let mut known: HashSet<String> = HashSet::new();
     if !args.allow_duplicates {
@@ -231,13 +275,31 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         }
         let mut uploads = Vec::new();
         for (root, path) in chunk {
-            let bytes = match std::fs::read(path) {
+            let read = std::fs::read(path)
+                .map_err(|e| e.to_string())
+                .and_then(|b| {
+                    // A .gltf's external buffers are embedded now, while its
+                    // folder is at hand: the queue keeps only the file's bytes.
+                    let gltf = path
+                        .extension()
+                        .is_some_and(|x| x.eq_ignore_ascii_case("gltf"));
+                    match (gltf, path.parent()) {
+                        (true, Some(folder)) => heatseek_mesh::embed_external_buffers(&b, folder)
+                            .map_err(|e| e.to_string()),
+                        _ => Ok(b),
+                    }
+                });
+            let bytes = match read {
                 Ok(b) => b,
                 Err(e) => {
-                    skipped += 1;
+                    let mut c = counts.lock().unwrap_or_else(|e| e.into_inner());
+                    c.failed += 1;
+                    c.failures
+                        .push((path.display().to_string(), "unreadable".into(), e.clone()));
+                    drop(c);
                     emit(
                         args.json,
-                        json!({"event": "skipped", "file": path, "reason": e.to_string()}),
+                        json!({"event": "failed", "file": path, "error": {"code": "unreadable", "message": e}}),
                     );
                     continue;
                 }
@@ -290,6 +352,10 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     worker.wait_idle();
     worker.shutdown();
     progress.finish_and_clear();
+    if let Some((stop, handle)) = ticker {
+        stop.store(true, std::sync::atomic::Ordering::SeqCst);
+        let _ = handle.join();
+    }
 
     // Train at the end when there is no vocabulary yet, when the library has
     // more than doubled since the current one, or when asked.
@@ -329,6 +395,11 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
                 .vocabulary()
                 .map_or("none".to_string(), |v| format!("v{} ({} words)", v.version, v.vocabulary.words()))
         );
+    }
+    if !args.json {
+        for (name, code, message) in &c.failures {
+            println!("  failed: {name}: {code}: {message}");
+        }
     }
     Ok(if c.failed > 0 {
         ExitCode::from(1)

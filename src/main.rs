@@ -8,6 +8,7 @@
 //! heatseek serve [--data DIR] [--bind ADDR:PORT]       the HTTP query service and ingest worker
 //! heatseek ingest PATH… [--data DIR] [--json]         bulk ingest files and folders, train at the end
 //! heatseek retrain [--data DIR] [--words V]            train a new vocabulary and switch to it
+//! heatseek search MODEL [--k 10] [--method M] [--json] (--data DIR | --server URL)
 //! heatseek bench eigen MESH… [--k 200] [--threads N]   time and verify the eigensolver
 //! heatseek bench store --data DIR | --synthetic N      record sizes, re-encoding rate, index load
 //! ```
@@ -24,6 +25,8 @@ mod bench_store;
 mod config;
 mod ingest;
 mod inspect;
+mod remote;
+mod search;
 mod serve;
 
 #[derive(Parser)]
@@ -48,6 +51,8 @@ enum Command {
     Ingest(ingest::Args),
     /// Train a new vocabulary from the stored summaries and switch to it.
     Retrain(ingest::RetrainArgs),
+    /// The library's nearest shapes to a model (offline or through a server).
+    Search(search::Args),
     /// Benchmarks of the numeric core.
     #[command(subcommand)]
     Bench(bench::Bench),
@@ -65,6 +70,7 @@ fn main() -> ExitCode {
         Command::Inspect(args) => inspect::run(&args),
         Command::Ingest(args) => ingest::run(&args),
         Command::Retrain(args) => ingest::retrain(&args),
+        Command::Search(args) => search::run(&args),
         Command::Bench(b) => bench::run(&b),
     };
     match result {

@@ -40,6 +40,7 @@ pub mod write;
 
 pub use error::{Location, MeshError};
 pub use format::{detect_format, Format};
+pub use formats::gltf::embed_external_buffers;
 pub use load::{load, load_path, Input, LoadOptions, LoadedMesh};
 pub use mesh::{Mesh, RawMesh};
 pub use repair::RepairReport;

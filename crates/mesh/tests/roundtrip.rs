@@ -347,3 +347,48 @@ fn messy_soup_is_repaired_and_reported() {
     assert!(signed_volume(&m.mesh).abs() > 1.0, "consistently oriented");
     assert_eq!(m.stats.boundary_edges, 0);
 }
+
+#[test]
+fn external_gltf_buffers_are_embedded_for_later_loading_without_the_folder() {
+    use heatseek_mesh::embed_external_buffers;
+    let dir = tempfile::tempdir().unwrap();
+    let mesh = heatseek_mesh::shapes::torus(2.0, 0.5, 12, 6);
+    let (json, bin) = heatseek_mesh::write::gltf_external(
+        &mesh,
+        &heatseek_mesh::write::GltfOptions::default(),
+        "mesh.bin",
+    );
+    std::fs::write(dir.path().join("mesh.bin"), &bin).unwrap();
+    let opts = LoadOptions {
+        allow_external_buffers: true,
+        ..LoadOptions::default()
+    };
+    let with_folder = load(
+        &Input::bytes(&json).named("m.gltf").in_folder(dir.path()),
+        &opts,
+    )
+    .unwrap();
+    // Without its folder the original cannot be loaded…
+    let refused = load(
+        &Input::bytes(&json).named("m.gltf"),
+        &LoadOptions::default(),
+    );
+    assert_eq!(refused.unwrap_err().code(), "external_reference");
+    // …the embedded one can, and it is the same mesh.
+    let embedded = embed_external_buffers(&json, dir.path()).unwrap();
+    let alone = load(
+        &Input::bytes(&embedded).named("m.gltf"),
+        &LoadOptions::default(),
+    )
+    .unwrap();
+    assert_eq!(alone.mesh, with_folder.mesh);
+    // The same rules as loading: nothing outside the folder is read.
+    let escaping = String::from_utf8(json.clone())
+        .unwrap()
+        .replace("mesh.bin", "../mesh.bin");
+    let err = embed_external_buffers(escaping.as_bytes(), dir.path()).unwrap_err();
+    assert_eq!(err.code(), "external_reference");
+    // A document without external buffers is unchanged.
+    let plain = heatseek_mesh::write::gltf_embedded(&mesh, &Default::default());
+    assert_eq!(embed_external_buffers(&plain, dir.path()).unwrap(), plain);
+}
