@@ -138,7 +138,7 @@ pub fn ingest(
         }
     }
     let jobs = args.jobs.unwrap_or(2).max(1);
-    let queue = Arc::new(Mutex::new(files.to_vec().into_iter()));
+    let queue = Arc::new(Mutex::new(std::collections::VecDeque::from(files.to_vec())));
     let known = Arc::new(Mutex::new(known));
     let report = Arc::new(Mutex::new((
         0usize,
@@ -162,7 +162,7 @@ pub fn ingest(
             let collection = args.collection.clone();
             let from_folder = args.collection_from_folder;
             std::thread::spawn(move || loop {
-                let next = queue.lock().unwrap_or_else(|e| e.into_inner()).next();
+                let next = queue.lock().unwrap_or_else(|e| e.into_inner()).pop_front();
                 let Some((root, path)) = next else { break };
                 bar.inc(1);
                 let name = path
