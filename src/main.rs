@@ -8,6 +8,8 @@
 //! heatseek serve [--data DIR] [--bind ADDR:PORT]       the HTTP query service and ingest worker
 //! heatseek ingest PATH… [--data DIR] [--json]         bulk ingest files and folders, train at the end
 //! heatseek retrain [--data DIR] [--words V]            train a new vocabulary and switch to it
+//! heatseek eval DIR [--methods ssbof,bof,shapedna] [--out REPORT]   the paper's tables and ROC curves
+//! heatseek eval --make-benchmark BASE_DIR --out BENCH_DIR              a SHREC'10-style benchmark
 //! heatseek search MODEL [--k 10] [--method M] [--json] (--data DIR | --server URL)
 //! heatseek bench eigen MESH… [--k 200] [--threads N]   time and verify the eigensolver
 //! heatseek bench store --data DIR | --synthetic N      record sizes, re-encoding rate, index load
@@ -22,7 +24,9 @@ use clap::{Parser, Subcommand};
 
 mod bench;
 mod bench_store;
+mod benchmark_cmd;
 mod config;
+mod eval;
 mod ingest;
 mod inspect;
 mod remote;
@@ -53,6 +57,9 @@ enum Command {
     Retrain(ingest::RetrainArgs),
     /// The library's nearest shapes to a model (offline or through a server).
     Search(search::Args),
+    /// The paper's evaluation on a labelled library (or, with
+    /// --make-benchmark, build a benchmark).
+    Eval(eval::Args),
     /// Benchmarks of the numeric core.
     #[command(subcommand)]
     Bench(bench::Bench),
@@ -71,6 +78,7 @@ fn main() -> ExitCode {
         Command::Ingest(args) => ingest::run(&args),
         Command::Retrain(args) => ingest::retrain(&args),
         Command::Search(args) => search::run(&args),
+        Command::Eval(args) => eval::run(&args),
         Command::Bench(b) => bench::run(&b),
     };
     match result {

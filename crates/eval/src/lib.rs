@@ -15,8 +15,12 @@
 //! numbers come from whatever ranking code produced the distances (for
 //! heatseek, the same index `/search` uses).
 
+pub mod benchmark;
+pub mod plot;
+pub mod protocol;
 mod ranking;
 mod roc;
+pub mod transform;
 
-pub use ranking::{ranking_scores, QueryScores, RankingScores};
-pub use roc::Roc;
+pub use ranking::{query_scores, ranking_scores, QueryScores, RankingScores};
+pub use roc::{Roc, RocPoint};

@@ -1,0 +1,247 @@
+//! `heatseek eval DIR [--labels DIR/labels.tsv] [--methods ssbof,bof,shapedna]
+//! [--out REPORT_DIR] [--data STORE]`: the paper's Section 4 on a labelled
+//! library. The files are bulk-ingested into the store (those already there
+//! are skipped), then every labelled positive is a query through
+//! `Library::similar` (the ranking code path of the API) against every other
+//! labelled shape; `heatseek_eval::protocol` turns the rankings into the
+//! paper's table (EER, FPR at FNR = 1% and 0.1%) plus mAP, NN and tiers.
+//!
+//! `heatseek eval --make-benchmark BASE_DIR --out BENCH_DIR`: builds a
+//! SHREC'10-style benchmark (see `heatseek_eval::benchmark`).
+//!
+//! Writes to `--out`: `report.md`, `report.json`, `roc_<method>.png` and
+//! `.svg`, `ranks.csv`.
+
+use std::collections::HashMap;
+use std::io::Write as _;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::Context as _;
+use heatseek_eval::plot::{roc_chart, use_font, Curve};
+use heatseek_eval::protocol::{evaluate, markdown_table, read_labels, Label};
+use heatseek_ingest::Method;
+use heatseek_store::content_hash;
+use serde_json::json;
+
+use crate::ingest::{open_library, StoreArgs};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// The labelled library (files named in labels.tsv, relative to it).
+    #[arg(required_unless_present = "make_benchmark")]
+    dir: Option<PathBuf>,
+    /// labels.tsv: file, class, transformation, instance[, strength]
+    /// (default: DIR/labels.tsv).
+    #[arg(long)]
+    labels: Option<PathBuf>,
+    /// Methods to evaluate.
+    #[arg(long, value_delimiter = ',', default_value = "ssbof,bof,shapedna")]
+    methods: Vec<String>,
+    /// Where the report goes (default: DIR/report); with --make-benchmark,
+    /// where the benchmark goes.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    #[command(flatten)]
+    store: StoreArgs,
+    /// Models processed at once while ingesting (default: one per core).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Train a new vocabulary after ingesting even if one exists.
+    #[arg(long)]
+    retrain: bool,
+    /// TrueType font for the plots (default: DejaVu Sans or Liberation Sans
+    /// from the system).
+    #[arg(long)]
+    font: Option<PathBuf>,
+    /// Build a benchmark from BASE_DIR (one folder of poses per class)
+    /// instead of evaluating.
+    #[arg(long, value_name = "BASE_DIR")]
+    make_benchmark: Option<PathBuf>,
+    /// With --make-benchmark: a folder of negatives (each its own class).
+    #[arg(long)]
+    negatives: Option<PathBuf>,
+    /// With --make-benchmark: the seed of every transformation.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// With --make-benchmark: transformation strengths (1 mild … 5 strong).
+    #[arg(long, value_delimiter = ',', default_value = "1,3,5")]
+    strengths: Vec<u32>,
+}
+
+pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
+    if let Some(base) = &args.make_benchmark {
+        return crate::benchmark_cmd::run(
+            base,
+            args.negatives.as_deref(),
+            args.out.as_deref(),
+            args.seed,
+            &args.strengths,
+        );
+    }
+    let dir = args.dir.clone().expect("clap requires DIR");
+    let labels_path = args
+        .labels
+        .clone()
+        .unwrap_or_else(|| dir.join("labels.tsv"));
+    let labels = read_labels(
+        &std::fs::read_to_string(&labels_path)
+            .with_context(|| format!("reading {}", labels_path.display()))?,
+    )
+    .map_err(|e| anyhow::anyhow!("{}: {e}", labels_path.display()))?;
+    let out = args.out.clone().unwrap_or_else(|| dir.join("report"));
+    std::fs::create_dir_all(&out)?;
+    let methods: Vec<Method> = args
+        .methods
+        .iter()
+        .map(|m| m.parse().map_err(|e: String| anyhow::anyhow!(e)))
+        .collect::<Result<_, _>>()?;
+    use_font(args.font.as_deref()).map_err(|e| anyhow::anyhow!(e))?;
+
+    // 1. Ingest (skips what the store holds) with the same bulk ingest.
+    let mut store = args.store.clone();
+    if store.data.is_none() {
+        store.data = Some(out.join("store"));
+    }
+    let files: Vec<PathBuf> = labels.iter().map(|l| dir.join(&l.file)).collect();
+    let t = Instant::now();
+    let ingest = crate::ingest::Args {
+        paths: files.clone(),
+        store: store.clone(),
+        collection: None,
+        collection_from_folder: false,
+        allow_duplicates: false,
+        batch: 32,
+        jobs: args.jobs,
+        server: None,
+        key: None,
+        no_train: false,
+        retrain: args.retrain,
+        json: false,
+    };
+    let code = crate::ingest::run(&ingest)?;
+    let ingest_s = t.elapsed().as_secs_f64();
+    if code != ExitCode::SUCCESS {
+        eprintln!("some files could not be ingested; they are left out of the evaluation");
+    }
+
+    // 2. Labelled files ↔ stored shapes, by content hash.
+    let config = store.config()?;
+    let library = open_library(&config)?;
+    let mut by_hash: HashMap<String, u64> = HashMap::new();
+    library.store().scan_shapes(&mut |r| {
+        by_hash.insert(r.content_hash, r.id);
+        Ok(())
+    })?;
+    let mut kept: Vec<Label> = Vec::new();
+    let mut ids: Vec<u64> = Vec::new();
+    for (l, f) in labels.iter().zip(&files) {
+        let bytes = std::fs::read(f).with_context(|| format!("reading {}", f.display()))?;
+        match by_hash.get(&content_hash(&bytes)) {
+            Some(&id) => {
+                kept.push(l.clone());
+                ids.push(id);
+            }
+            None => eprintln!("left out (not in the store): {}", l.file),
+        }
+    }
+    let index_of: HashMap<u64, usize> = ids.iter().enumerate().map(|(i, &id)| (id, i)).collect();
+    anyhow::ensure!(!kept.is_empty(), "no labelled file is in the store");
+
+    // 3. Rankings through the library, per method.
+    let mut md = format!(
+        "# Evaluation of {}\n\n{} labelled shapes ({} left out), vocabulary {:?}; ingest {:.1} s\n\n",
+        dir.display(),
+        kept.len(),
+        labels.len() - kept.len(),
+        library.vocabulary().map(|v| v.version),
+        ingest_s
+    );
+    let mut report = serde_json::Map::new();
+    let mut csv = String::from(
+        "method,query,class,transformation,strength,relevant,first_relevant_rank,average_precision,nearest,nearest_distance\n",
+    );
+    for &method in &methods {
+        let t = Instant::now();
+        let mut rankings = Vec::with_capacity(ids.len());
+        for &id in &ids {
+            let r = library.similar(id, method, library.len(), None)?;
+            rankings.push(
+                r.matches
+                    .iter()
+                    .filter_map(|m| index_of.get(&m.id).map(|&j| (j, m.distance as f64)))
+                    .collect::<Vec<_>>(),
+            );
+        }
+        let rank_s = t.elapsed().as_secs_f64();
+        let (rows, per_query) = evaluate(&kept, &rankings);
+        md.push_str(&markdown_table(method_title(method), &rows));
+        md.push_str(&format!(
+            "\n{} queries ranked in {:.2} s. ![ROC {m}](roc_{m}.png)\n\n",
+            ids.len(),
+            rank_s,
+            m = method.name()
+        ));
+        for q in &per_query {
+            let l = &kept[q.query];
+            csv.push_str(&format!(
+                "{},{},{},{},{},{},{},{:.6},{},{}\n",
+                method.name(),
+                l.file,
+                l.class,
+                l.transformation,
+                l.strength,
+                q.relevant,
+                q.first_relevant_rank,
+                q.average_precision,
+                kept[q.nearest].file,
+                q.nearest_distance
+            ));
+        }
+        let curves: Vec<Curve<'_>> = rows
+            .iter()
+            .map(|r| Curve {
+                label: &r.transformation,
+                points: &r.roc,
+            })
+            .collect();
+        let negatives_per_query = ids.len().saturating_sub(1).max(1) as f64;
+        let min_fpr = (1.0 / (negatives_per_query * ids.len() as f64)).max(1e-5);
+        let min_fpr = 10f64.powf(min_fpr.log10().floor());
+        roc_chart(
+            &format!("ROC, {}", method_title(method)),
+            &curves,
+            min_fpr,
+            Some(&out.join(format!("roc_{}.png", method.name()))),
+            Some(&out.join(format!("roc_{}.svg", method.name()))),
+        )
+        .map_err(|e| anyhow::anyhow!(e))?;
+        report.insert(method.name().into(), json!(rows));
+    }
+    std::fs::write(out.join("report.md"), &md)?;
+    std::fs::write(
+        out.join("report.json"),
+        serde_json::to_string_pretty(&json!({
+            "dir": dir,
+            "shapes": kept.len(),
+            "left_out": labels.len() - kept.len(),
+            "vocabulary": library.vocabulary().map(|v| v.version),
+            "ingest_seconds": ingest_s,
+            "methods": report,
+        }))?,
+    )?;
+    std::fs::write(out.join("ranks.csv"), csv)?;
+    let mut stdout = std::io::stdout();
+    writeln!(stdout, "{md}")?;
+    writeln!(stdout, "report written to {}", out.display())?;
+    Ok(ExitCode::SUCCESS)
+}
+
+fn method_title(m: Method) -> &'static str {
+    match m {
+        Method::Ssbof => "SS-BoF",
+        Method::Bof => "BoF",
+        Method::Shapedna => "Shape DNA",
+    }
+}

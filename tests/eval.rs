@@ -1,0 +1,139 @@
+//! End-to-end: build a small benchmark from generated pose folders with the
+//! real binary, then evaluate it: the report, its JSON, the ROC plots and
+//! the per-query CSV are written, and the ranking is far better than chance.
+
+use std::process::Command;
+
+use heatseek_mesh::shapes::{bent, capsule, ellipsoid, rotation, torus, transformed};
+use heatseek_mesh::write;
+use serde_json::Value;
+
+fn heatseek() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_heatseek"));
+    c.env("HEATSEEK_PIPELINE__EIGENPAIRS", "120")
+        .env("HEATSEEK_VOCABULARY__WORDS", "24")
+        .env("HEATSEEK_LOG", "warn");
+    c
+}
+
+#[test]
+fn make_benchmark_then_evaluate_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = dir.path().join("base");
+    for (class, poses) in [
+        (
+            "capsule",
+            [f64::INFINITY, 3.0, 1.8].map(|r| bent(&capsule(0.3, 1.6, 3), r)),
+        ),
+        (
+            "torus",
+            [0.0, 1.0, 2.0].map(|a| {
+                transformed(
+                    &bent(&torus(1.0, 0.3, 40, 12), 4.0 + 3.0 * a),
+                    rotation([1.0, 0.0, 0.0], a),
+                    1.0,
+                    [0.0; 3],
+                )
+            }),
+        ),
+        (
+            "ellipsoid",
+            [0.0, 1.0, 2.0].map(|a| {
+                transformed(
+                    &ellipsoid(1.0, 0.6, 0.35, 3),
+                    rotation([0.0, 1.0, 1.0], a),
+                    1.0 + a,
+                    [0.0; 3],
+                )
+            }),
+        ),
+    ] {
+        std::fs::create_dir_all(base.join(class)).unwrap();
+        for (i, m) in poses.iter().enumerate() {
+            std::fs::write(
+                base.join(class).join(format!("{class}{i}.off")),
+                write::off(m),
+            )
+            .unwrap();
+        }
+    }
+    let negatives = dir.path().join("negatives");
+    std::fs::create_dir_all(&negatives).unwrap();
+    std::fs::write(
+        negatives.join("knot.obj"),
+        write::obj(&torus(1.0, 0.6, 30, 14)),
+    )
+    .unwrap();
+    let bench = dir.path().join("bench");
+    let out = heatseek()
+        .args(["eval", "--make-benchmark"])
+        .arg(&base)
+        .arg("--negatives")
+        .arg(&negatives)
+        .arg("--out")
+        .arg(&bench)
+        .args(["--strengths", "1"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let labels = std::fs::read_to_string(bench.join("labels.tsv")).unwrap();
+    // 9 poses, 6 transformations at one strength for 3 classes, 1 negative.
+    assert_eq!(labels.lines().count(), 1 + 9 + 18 + 1, "{labels}");
+
+    let report = dir.path().join("report");
+    let out = heatseek()
+        .arg("eval")
+        .arg(&bench)
+        .arg("--out")
+        .arg(&report)
+        .args(["--jobs", "2"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let md = std::fs::read_to_string(report.join("report.md")).unwrap();
+    for title in [
+        "| SS-BoF |",
+        "| BoF |",
+        "| Shape DNA |",
+        "| All |",
+        "| isometry |",
+        "| partiality |",
+    ] {
+        assert!(md.contains(title), "{title} missing:\n{md}");
+    }
+    let json: Value =
+        serde_json::from_str(&std::fs::read_to_string(report.join("report.json")).unwrap())
+            .unwrap();
+    assert_eq!(json["shapes"], 28);
+    for method in ["ssbof", "bof", "shapedna"] {
+        let rows = json["methods"][method].as_array().unwrap();
+        let all = rows.iter().find(|r| r["transformation"] == "All").unwrap();
+        assert_eq!(all["queries"], 27);
+        for r in rows {
+            for k in ["eer", "fpr_at_fnr_1", "map", "nearest_neighbour"] {
+                let v = r[k].as_f64().unwrap();
+                assert!((0.0..=1.0).contains(&v), "{method} {k} = {v}");
+            }
+        }
+        // Three classes of nine: chance gives mAP ≈ 0.3 and EER ≈ 50%.
+        assert!(all["map"].as_f64().unwrap() > 0.6, "{method}: {all}");
+        assert!(all["eer"].as_f64().unwrap() < 0.3, "{method}: {all}");
+        let png = std::fs::read(report.join(format!("roc_{method}.png"))).unwrap();
+        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+        let svg = std::fs::read_to_string(report.join(format!("roc_{method}.svg"))).unwrap();
+        assert!(
+            svg.contains("<svg") && svg.contains("All"),
+            "legend in the SVG"
+        );
+    }
+    let csv = std::fs::read_to_string(report.join("ranks.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 3 * 27);
+}
