@@ -146,14 +146,21 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
             None => eprintln!("left out (not in the store): {}", l.file),
         }
     }
-    let index_of: HashMap<u64, usize> = ids.iter().enumerate().map(|(i, &id)| (id, i)).collect();
+    // Labelled files with identical content (a transformation that changed
+    // nothing, say) are one stored shape: each is its own item, at distance
+    // 0 from its twins.
+    let mut labels_of: HashMap<u64, Vec<usize>> = HashMap::new();
+    for (i, &id) in ids.iter().enumerate() {
+        labels_of.entry(id).or_default().push(i);
+    }
     anyhow::ensure!(!kept.is_empty(), "no labelled file is in the store");
 
     // 3. Rankings through the library, per method.
     let mut md = format!(
-        "# Evaluation of {}\n\n{} labelled shapes ({} left out), vocabulary {:?}; ingest {:.1} s\n\n",
+        "# Evaluation of {}\n\n{} labelled files ({} distinct stored shapes, {} left out), vocabulary {:?}; ingest {:.1} s\n\n",
         dir.display(),
         kept.len(),
+        ids.iter().collect::<std::collections::HashSet<_>>().len(),
         labels.len() - kept.len(),
         library.vocabulary().map(|v| v.version),
         ingest_s
@@ -164,22 +171,38 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     );
     for &method in &methods {
         let t = Instant::now();
-        let mut rankings = Vec::with_capacity(ids.len());
-        for &id in &ids {
+        let mut by_shape: HashMap<u64, Vec<(u64, f64)>> = HashMap::new();
+        for &id in labels_of.keys() {
             let r = library.similar(id, method, library.len(), None)?;
-            rankings.push(
+            by_shape.insert(
+                id,
                 r.matches
                     .iter()
-                    .filter_map(|m| index_of.get(&m.id).map(|&j| (j, m.distance as f64)))
-                    .collect::<Vec<_>>(),
+                    .map(|m| (m.id, m.distance as f64))
+                    .collect(),
             );
         }
+        let rankings: Vec<Vec<(usize, f64)>> = ids
+            .iter()
+            .enumerate()
+            .map(|(q, id)| {
+                let twins = labels_of[id].iter().filter(|&&j| j != q).map(|&j| (j, 0.0));
+                let others = by_shape[id].iter().flat_map(|(other, d)| {
+                    labels_of
+                        .get(other)
+                        .into_iter()
+                        .flatten()
+                        .map(move |&j| (j, *d))
+                });
+                twins.chain(others).collect()
+            })
+            .collect();
         let rank_s = t.elapsed().as_secs_f64();
         let (rows, per_query) = evaluate(&kept, &rankings);
         md.push_str(&markdown_table(method_title(method), &rows));
         md.push_str(&format!(
-            "\n{} queries ranked in {:.2} s. ![ROC {m}](roc_{m}.png)\n\n",
-            ids.len(),
+            "\n{} shapes ranked in {:.2} s. ![ROC {m}](roc_{m}.png)\n\n",
+            labels_of.len(),
             rank_s,
             m = method.name()
         ));

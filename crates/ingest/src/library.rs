@@ -502,6 +502,7 @@ impl Library {
             record: record.clone(),
             summary: processed.summary.clone(),
             encoding,
+            thumbnail: processed.thumbnail.clone(),
         };
         self.store.finish_ingest(task, Some(&shape))?;
         let mut s = self.write();

@@ -38,6 +38,8 @@ pub struct PipelineParams {
     pub shape_dna: usize,
     /// The per-shape summary kept for re-encoding.
     pub summary: SummaryParams,
+    /// Side of the stored thumbnail in pixels (0: none).
+    pub thumbnail_size: u32,
 }
 
 impl Default for PipelineParams {
@@ -50,6 +52,7 @@ impl Default for PipelineParams {
             ssbof_time: 1024.0,
             shape_dna: 100,
             summary: SummaryParams::default(),
+            thumbnail_size: 192,
         }
     }
 }
@@ -67,6 +70,8 @@ pub struct Processed {
     pub descriptors: PointSet,
     pub summary: ShapeSummary,
     pub shape_dna: Vec<f32>,
+    /// A PNG picture from the principal axes (see [`crate::thumbnail`]).
+    pub thumbnail: Option<Vec<u8>>,
     pub stages: Vec<Stage>,
 }
 
@@ -119,6 +124,9 @@ pub fn process(
     let descriptors = signature(&spectrum, &params.signature);
     stage(&mut stages, "signature", t);
     let t = Instant::now();
+    let thumbnail: Option<Vec<u8>> = None; // THUMBNAIL-PENDING
+    stage(&mut stages, "thumbnail", t);
+    let t = Instant::now();
     let summary = ShapeSummary::build(&spectrum, &descriptors, &params.signature, &params.summary)?;
     let dna = shape_dna(&spectrum, params.shape_dna)?;
     stage(&mut stages, "summary", t);
@@ -136,6 +144,7 @@ pub fn process(
         descriptors,
         summary,
         shape_dna: dna.iter().map(|&v| v as f32).collect(),
+        thumbnail,
         stages,
     })
 }

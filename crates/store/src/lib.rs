@@ -18,6 +18,7 @@
 //! | `uploads` | content hash | the uploaded bytes (stored once per content) |
 //! | `upload_refs` | content hash | how many tasks and shapes use it |
 //! | `tasks` | task id | [`Task`] |
+//! | `thumbnails` | shape id | a PNG picture of the shape |
 //!
 //! Values use a compact binary encoding with a layout byte (`codec`). The
 //! schema version in `meta` is checked on open: older stores are migrated by
@@ -93,6 +94,8 @@ pub struct IngestedShape {
     pub summary: ShapeSummary,
     /// The encoding under the given vocabulary version, if one was current.
     pub encoding: Option<(VocabularyVersion, Encoding)>,
+    /// A PNG thumbnail of the shape.
+    pub thumbnail: Option<Vec<u8>>,
 }
 
 /// The store's interface. Object safe, so the rest of heatseek holds an
@@ -140,6 +143,10 @@ pub trait Store: Send + Sync {
     /// Removes a shape, its summary, its encodings and (when no one else uses
     /// it) its upload; acknowledging. `None` if there was no such shape.
     fn delete_shape(&self, id: ShapeId) -> Result<Option<ShapeRecord>>;
+    /// The shape's PNG thumbnail, if one was rendered.
+    fn thumbnail(&self, id: ShapeId) -> Result<Option<Vec<u8>>>;
+    /// Stores a thumbnail rendered later (for shapes stored without one).
+    fn put_thumbnail(&self, id: ShapeId, png: &[u8]) -> Result<()>;
 
     // ---- encodings ----
 

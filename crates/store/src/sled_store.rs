@@ -62,6 +62,7 @@ pub struct SledStore {
     uploads: sled::Tree,
     upload_refs: sled::Tree,
     tasks: sled::Tree,
+    thumbnails: sled::Tree,
 }
 
 /// Encoded sizes of one shape's values, in bytes.
@@ -143,6 +144,9 @@ impl SledStore {
             uploads: tree("uploads")?,
             upload_refs: tree("upload_refs")?,
             tasks: tree("tasks")?,
+            // Added without a schema change: stores written before simply
+            // have no thumbnails (the server renders missing ones on demand).
+            thumbnails: tree("thumbnails")?,
             path,
             options,
             db,
@@ -345,6 +349,7 @@ impl Store for SledStore {
             )));
         };
         let task_value = Self::task_value(task)?;
+        let thumbnail = outcome.and_then(|s| s.thumbnail.clone());
         let values = match outcome {
             Some(s) => Some((
                 encode(SHAPE_LAYOUT, &s.record)?,
@@ -370,10 +375,14 @@ impl Store for SledStore {
             &self.tasks,
             &self.uploads,
             &self.upload_refs,
+            &self.thumbnails,
         )
-            .transaction(|(shapes, summaries, encodings, tasks, up, refs)| {
+            .transaction(|(shapes, summaries, encodings, tasks, up, refs, thumbs)| {
                 let key = id_key(ingest.shape);
                 if let Some((record, summary, encoding)) = &values {
+                    if let Some(png) = &thumbnail {
+                        thumbs.insert(&key, png.as_slice())?;
+                    }
                     shapes.insert(&key, record.as_slice())?;
                     summaries.insert(&key, summary.as_slice())?;
                     if let Some((v, e)) = encoding {
@@ -452,12 +461,14 @@ impl Store for SledStore {
             &self.encodings,
             &self.uploads,
             &self.upload_refs,
+            &self.thumbnails,
         )
-            .transaction(|(shapes, summaries, encodings, up, refs)| {
+            .transaction(|(shapes, summaries, encodings, up, refs, thumbs)| {
                 if shapes.remove(&id_key(id))?.is_none() {
                     return Ok(());
                 }
                 summaries.remove(&id_key(id))?;
+                thumbs.remove(&id_key(id))?;
                 for &v in &versions {
                     encodings.remove(&encoding_key(v, id))?;
                 }
@@ -469,6 +480,18 @@ impl Store for SledStore {
             .map_err(tx_error)?;
         self.flush()?;
         Ok(Some(record))
+    }
+
+    fn thumbnail(&self, id: ShapeId) -> Result<Option<Vec<u8>>> {
+        Ok(self.thumbnails.get(id_key(id))?.map(|v| v.to_vec()))
+    }
+
+    fn put_thumbnail(&self, id: ShapeId, png: &[u8]) -> Result<()> {
+        if self.shapes.get(id_key(id))?.is_none() {
+            return Err(StoreError::NotFound(format!("shape {id}")));
+        }
+        self.thumbnails.insert(id_key(id), png)?;
+        self.flush()
     }
 
     fn encoding(&self, version: VocabularyVersion, id: ShapeId) -> Result<Option<Encoding>> {

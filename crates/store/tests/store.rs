@@ -42,6 +42,7 @@ fn ingest(store: &SledStore, name: &str, bytes: &[u8], version: Option<u32>) -> 
                 record: rec,
                 summary: summary(id),
                 encoding: version.map(|v| (v, encoding(id, 8))),
+                thumbnail: Some(format!("png of {id}").into_bytes()),
             }),
         )
         .unwrap();
@@ -70,6 +71,16 @@ fn shapes_summaries_encodings_and_tasks_round_trip_across_reopen() {
     }
     assert_eq!(store.encoding(3, a).unwrap().unwrap(), encoding(a, 8));
     assert_eq!(store.encoding(3, b).unwrap(), None);
+    assert_eq!(
+        store.thumbnail(a).unwrap().unwrap(),
+        format!("png of {a}").into_bytes()
+    );
+    store.put_thumbnail(b, b"later").unwrap();
+    assert_eq!(store.thumbnail(b).unwrap().unwrap(), b"later");
+    assert!(
+        store.put_thumbnail(999, b"x").is_err(),
+        "no thumbnail without a shape"
+    );
     assert_eq!(store.shape_count().unwrap(), 2);
     let listed: Vec<u64> = store
         .shapes(None, 10)
@@ -187,6 +198,11 @@ fn same_content_is_stored_once_and_deletion_removes_everything() {
     assert_eq!(store.shape(a).unwrap(), None);
     assert_eq!(store.summary(a).unwrap(), None);
     assert_eq!(store.encoding(v, a).unwrap(), None);
+    assert_eq!(store.thumbnail(a).unwrap(), None, "the thumbnail goes too");
+    assert_eq!(
+        store.thumbnail(b).unwrap().unwrap(),
+        format!("png of {b}").into_bytes()
+    );
     // b still uses the upload.
     assert_eq!(store.upload(&hash).unwrap().unwrap(), b"same bytes");
     assert!(
