@@ -110,7 +110,12 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
             )?;
             // Through text, so that f32 distances print as the API prints
             // them (shortest f32 form), not widened to f64.
-            let matches: Value = serde_json::from_str(&serde_json::to_string(&r.matches)?)?;
+            let mut matches: Value = serde_json::from_str(&serde_json::to_string(&r.matches)?)?;
+            // The same fields as the API's matches.
+            for m in matches.as_array_mut().into_iter().flatten() {
+                let id = m["id"].clone();
+                m["thumbnail"] = Value::String(format!("/shapes/{id}/thumbnail.png"));
+            }
             json!({
                 "matches": matches,
                 "method": r.method.name(),

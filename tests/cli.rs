@@ -32,7 +32,7 @@ fn write_models(dir: &Path, offset: usize) {
     for i in 0..4 {
         let f = (i + offset) as f64;
         let c = transformed(
-            &bent(&capsule(0.3, 1.6, 3), 1.5 + f),
+            &bent(&capsule(0.3, 1.6, 2), 1.5 + f),
             rotation([1.0, f, 0.0], f),
             1.0 + f,
             [0.0; 3],
@@ -128,7 +128,7 @@ fn bulk_ingest_search_offline_and_through_the_server() {
     // Offline search, as a table and as JSON.
     let query = dir.path().join("query.off");
     let q = transformed(
-        &bent(&capsule(0.3, 1.6, 4), 2.7),
+        &bent(&capsule(0.3, 1.6, 3), 2.7),
         rotation([0.0, 0.0, 1.0], 1.0),
         4.0,
         [0.0; 3],

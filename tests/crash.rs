@@ -26,7 +26,7 @@ fn write_library(dir: &Path) -> BTreeMap<String, String> {
     for i in 0..24 {
         let f = i as f64;
         let mesh = match i % 4 {
-            0 => bent(&capsule(0.3, 1.5 + 0.05 * f, 3), 1.5 + f),
+            0 => bent(&capsule(0.3, 1.5 + 0.05 * f, 2), 1.5 + f),
             1 => torus(1.0, 0.3 + 0.01 * f, 40, 12),
             2 => ellipsoid(1.0, 0.6 + 0.01 * f, 0.4, 3),
             _ => transformed(

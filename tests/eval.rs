@@ -23,7 +23,7 @@ fn make_benchmark_then_evaluate_it() {
     for (class, poses) in [
         (
             "capsule",
-            [f64::INFINITY, 3.0, 1.8].map(|r| bent(&capsule(0.3, 1.6, 3), r)),
+            [f64::INFINITY, 3.0, 1.8].map(|r| bent(&capsule(0.3, 1.6, 2), r)),
         ),
         (
             "torus",

@@ -27,7 +27,7 @@ fn class(name: &str) -> &str {
 /// sizes and resolutions.
 fn library() -> Vec<(String, Mesh)> {
     let mut out = Vec::new();
-    let c = capsule(0.3, 1.6, 3);
+    let c = capsule(0.3, 1.6, 2);
     for (i, r) in [f64::INFINITY, 4.0, 2.5, 1.8, 1.4, 3.0, 2.0, 6.0]
         .iter()
         .enumerate()
@@ -158,7 +158,14 @@ fn upload_retrain_search_delete_and_restart() {
             .collect();
         assert_eq!(
             stages,
-            ["load", "laplacian", "eigen", "signature", "summary"]
+            [
+                "load",
+                "laplacian",
+                "eigen",
+                "signature",
+                "thumbnail",
+                "summary"
+            ]
         );
         ids.insert(name.clone(), body["shape"].as_u64().unwrap());
         originals.push((name.clone(), bytes));
@@ -239,7 +246,7 @@ fn upload_retrain_search_delete_and_restart() {
         (
             "capsule",
             transformed(
-                &bent(&capsule(0.3, 1.6, 4), 2.2),
+                &bent(&capsule(0.3, 1.6, 3), 2.2),
                 rotation([0.0, 1.0, 1.0], 2.0),
                 7.0,
                 [1.0; 3],
@@ -313,6 +320,67 @@ fn upload_retrain_search_delete_and_restart() {
     assert_eq!(shape["format"], "glb");
     assert_eq!(shape["collection"], class(name));
     assert!(shape["mesh"]["vertices"].as_u64().unwrap() > 100);
+
+    // What the web page uses: the page, thumbnails, meshes with their HKS.
+    let page = get(&server.url("/"));
+    assert_eq!(page.status, 200);
+    assert!(String::from_utf8_lossy(&page.bytes).contains("Drop a model here"));
+    for asset in [
+        "/app.js",
+        "/style.css",
+        "/vendor/three.module.min.js",
+        "/vendor/three.core.min.js",
+        "/vendor/OrbitControls.js",
+    ] {
+        let a = get(&server.url(asset));
+        assert_eq!(a.status, 200, "{asset}");
+        assert!(
+            a.content_type.starts_with("text/javascript") || a.content_type.starts_with("text/css"),
+            "{asset}: {}",
+            a.content_type
+        );
+    }
+    let thumb = get(&server.url(&format!("/shapes/{capsule_id}/thumbnail.png")));
+    assert_eq!(thumb.status, 200);
+    assert_eq!(thumb.content_type, "image/png");
+    assert_eq!(&thumb.bytes[..8], b"\x89PNG\r\n\x1a\n");
+    assert!(all["matches"][0]["thumbnail"]
+        .as_str()
+        .unwrap()
+        .ends_with("/thumbnail.png"));
+    let m = get(&server.url(&format!("/shapes/{capsule_id}/mesh"))).json();
+    let nv = m["vertices"].as_array().unwrap().len() / 3;
+    assert!(nv > 100 && m["hks"].is_null());
+    assert_eq!(m["faces"].as_array().unwrap().len() % 3, 0);
+    let m = get(&server.url(&format!("/shapes/{capsule_id}/mesh?hks_t=1024"))).json();
+    let hks: Vec<f64> = m["hks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert_eq!(hks.len(), nv);
+    assert!(hks.iter().all(|&v| v > 0.0));
+    let (lo, hi) = hks
+        .iter()
+        .fold((f64::MAX, 0.0f64), |(a, b), &v| (a.min(v), b.max(v)));
+    assert!(hi > 1.05 * lo, "the HKS varies over a capsule: {lo}..{hi}");
+    let (status, posted) = post_json(
+        &server.url("/mesh?filename=q.off&hks_t=default"),
+        &write::off(&queries[0].1),
+        "application/octet-stream",
+    );
+    assert_eq!(status, 200, "{posted}");
+    assert_eq!(
+        posted["vertices"].as_array().unwrap().len() / 3,
+        queries[0].1.vertices.len()
+    );
+    assert_eq!(posted["t"], posted["times"][0]);
+    let a = get(&server.url(&format!("/shapes/{capsule_id}/mesh?hks_t=-3")));
+    assert_eq!(
+        (a.status, a.error_code().as_str()),
+        (400, "invalid_parameter")
+    );
 
     // Delete.
     let victim = ids["ellipsoid-6"];

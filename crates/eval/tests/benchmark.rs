@@ -158,7 +158,7 @@ fn topology_welds_close_but_distant_vertices() {
 #[test]
 fn topology_leaves_a_convex_shape_alone() {
     // On a straight capsule nothing close in space is far along the surface.
-    let mesh = shapes::capsule(0.25, 3.0, 3);
+    let mesh = shapes::capsule(0.25, 3.0, 2);
     let welded = weld_close_pairs(&mesh, &WeldParams::for_strength(5, mesh.vertices.len()), 1);
     assert_eq!(welded.pairs, 0);
     assert_eq!(welded.mesh, mesh);
@@ -387,7 +387,7 @@ fn write_inputs(root: &Path) {
     let ring = root.join("poses/ring");
     std::fs::create_dir_all(&tube).unwrap();
     std::fs::create_dir_all(&ring).unwrap();
-    let capsule = shapes::capsule(0.25, 5.0, 3);
+    let capsule = shapes::capsule(0.25, 5.0, 1);
     for (k, radius) in [f64::INFINITY, 3.0, 1.2].into_iter().enumerate() {
         let pose = shapes::bent(&capsule, radius);
         std::fs::write(

@@ -11,6 +11,7 @@
 
 pub mod library;
 pub mod pipeline;
+pub mod thumbnail;
 pub mod worker;
 
 pub use library::{Library, LibraryError, LibraryStats, Match, Method, QueryVectors, SearchResult};

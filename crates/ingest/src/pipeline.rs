@@ -124,7 +124,16 @@ pub fn process(
     let descriptors = signature(&spectrum, &params.signature);
     stage(&mut stages, "signature", t);
     let t = Instant::now();
-    let thumbnail: Option<Vec<u8>> = None; // THUMBNAIL-PENDING
+    let thumbnail = (params.thumbnail_size > 0).then(|| {
+        crate::thumbnail::render_thumbnail(
+            &loaded.mesh.vertices,
+            &loaded.mesh.faces,
+            &crate::thumbnail::ThumbnailOptions {
+                size: params.thumbnail_size,
+                ..Default::default()
+            },
+        )
+    });
     stage(&mut stages, "thumbnail", t);
     let t = Instant::now();
     let summary = ShapeSummary::build(&spectrum, &descriptors, &params.signature, &params.summary)?;

@@ -32,7 +32,7 @@ fn vocabulary_params() -> VocabularyParams {
 /// Three classes of three members each: a capsule in three bends, a torus
 /// in three rigid poses and scales, a flattened ellipsoid in three poses.
 fn library_meshes() -> Vec<(String, Mesh)> {
-    let c = capsule(0.35, 2.4, 3);
+    let c = capsule(0.35, 2.4, 2);
     let t = torus(1.0, 0.35, 40, 16);
     let e = ellipsoid(1.0, 0.7, 0.35, 3);
     vec![

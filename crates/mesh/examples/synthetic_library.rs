@@ -34,7 +34,7 @@ fn main() {
                     &capsule(
                         0.25 + 0.1 * rng.next(),
                         1.2 + rng.next(),
-                        2 + (i / 4 % 2) as u32,
+                        1 + (i / 4 % 2) as u32,
                     ),
                     1.2 + 6.0 * rng.next(),
                 ),

@@ -122,19 +122,56 @@ pub fn rectangle(a: f64, b: f64, nx: usize, ny: usize) -> Mesh {
     Mesh { vertices, faces }
 }
 
-/// A capsule: the icosphere of radius `radius` cut at its equator and pulled
-/// apart along z by `length` (the middle band stretches into the cylinder).
+/// A capsule along z: a cylinder of radius `radius` and length `length`
+/// closed by two hemispheres, sampled evenly (rings along the cylinder as far
+/// apart as the vertices around it), so that bending it ([`bent`]) bends the
+/// surface. `subdivisions` s gives 8·2^s vertices around and 2^(s+1) rings
+/// per hemisphere; #V = 2 + around · (2·rings_cap + rings_cylinder − 1).
 pub fn capsule(radius: f64, length: f64, subdivisions: u32) -> Mesh {
-    let mut m = icosphere(1.0, subdivisions);
-    for p in &mut m.vertices {
-        let z = p[2];
-        *p = [
-            p[0] * radius,
-            p[1] * radius,
-            z * radius + z.signum() * length / 2.0,
-        ];
+    use std::f64::consts::PI;
+    let around = 8usize << subdivisions.min(8);
+    let cap = 2usize << subdivisions.min(8);
+    let step = 2.0 * PI * radius / around as f64;
+    let cyl = ((length / step).round() as usize).max(1);
+    // Rings from the bottom pole (excluded) to the top pole (excluded): each
+    // ring is (z, ring radius).
+    let mut rings = Vec::new();
+    for k in 1..=cap {
+        let phi = -PI / 2.0 + PI / 2.0 * k as f64 / cap as f64;
+        rings.push((-length / 2.0 + radius * phi.sin(), radius * phi.cos()));
     }
-    m
+    for k in 1..cyl {
+        rings.push((-length / 2.0 + length * k as f64 / cyl as f64, radius));
+    }
+    for k in 0..cap {
+        let phi = PI / 2.0 * k as f64 / cap as f64;
+        rings.push((length / 2.0 + radius * phi.sin(), radius * phi.cos()));
+    }
+    let mut vertices = vec![[0.0, 0.0, -length / 2.0 - radius]];
+    for &(z, r) in &rings {
+        for i in 0..around {
+            let u = 2.0 * PI * i as f64 / around as f64;
+            vertices.push([r * u.cos(), r * u.sin(), z]);
+        }
+    }
+    let top = vertices.len() as u32;
+    vertices.push([0.0, 0.0, length / 2.0 + radius]);
+    let id = |ring: usize, i: usize| (1 + ring * around + i % around) as u32;
+    let mut faces = Vec::new();
+    for i in 0..around {
+        faces.push([0, id(0, i + 1), id(0, i)]);
+    }
+    for ring in 0..rings.len() - 1 {
+        for i in 0..around {
+            faces.push([id(ring, i), id(ring, i + 1), id(ring + 1, i + 1)]);
+            faces.push([id(ring, i), id(ring + 1, i + 1), id(ring + 1, i)]);
+        }
+    }
+    let last = rings.len() - 1;
+    for i in 0..around {
+        faces.push([id(last, i), id(last, i + 1), top]);
+    }
+    Mesh { vertices, faces }
 }
 
 /// An ellipsoid with semi-axes `a`, `b`, `c` (a scaled icosphere).
@@ -210,6 +247,28 @@ pub fn rotation(axis: [f64; 3], angle: f64) -> [[f64; 3]; 3] {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_capsule_is_closed_evenly_sampled_and_has_the_right_area() {
+        let (r, l) = (0.3, 1.6);
+        let c = capsule(r, l, 3);
+        let stats = crate::MeshStats::of(&c);
+        assert_eq!(stats.boundary_edges, 0);
+        assert_eq!(stats.non_manifold_edges, 0);
+        assert_eq!(stats.components, 1);
+        let exact = 2.0 * std::f64::consts::PI * r * l + 4.0 * std::f64::consts::PI * r * r;
+        assert!(
+            (c.total_area() - exact).abs() < 0.01 * exact,
+            "{} vs {exact}",
+            c.total_area()
+        );
+        // Vertices along the cylinder, so that bending bends the surface.
+        let middle = c.vertices.iter().filter(|p| p[2].abs() < l / 4.0).count();
+        assert!(
+            middle > 100,
+            "{middle} vertices on the middle of the cylinder"
+        );
+    }
 
     #[test]
     fn sizes_and_areas() {

@@ -19,6 +19,10 @@
 //! GET    /health                liveness (never waits on the worker)
 //! GET    /metrics               Prometheus text
 //! GET    /openapi.json          OpenAPI 3 document of all of the above
+//! GET    /shapes/{id}/thumbnail.png   the shape's picture
+//! GET    /shapes/{id}/mesh      the repaired mesh as JSON (?hks_t= adds k_t(x,x) per vertex)
+//! POST   /mesh                  the same for a model in the body (the page's query view)
+//! GET    /                      the web page (static files embedded in the binary)
 //! ```
 //!
 //! Errors are always `{"error": {"code", "message"}}` with their status.
@@ -30,6 +34,7 @@ mod routes;
 mod state;
 mod upload;
 mod views;
+mod web;
 
 use std::future::Future;
 use std::net::SocketAddr;
@@ -73,6 +78,9 @@ pub use state::AppState;
         routes::health,
         routes::metrics,
         routes::openapi,
+        web::thumbnail,
+        web::shape_mesh,
+        web::posted_mesh,
     ),
     components(schemas(
         views::ErrorBody,
@@ -128,6 +136,15 @@ pub fn app(state: Arc<AppState>) -> Router {
         .route("/health", get(routes::health))
         .route("/metrics", get(routes::metrics))
         .route("/openapi.json", get(routes::openapi))
+        .route("/shapes/{id}/thumbnail.png", get(web::thumbnail))
+        .route("/shapes/{id}/mesh", get(web::shape_mesh))
+        .route("/mesh", post(web::posted_mesh))
+        .route("/", get(web::index))
+        .route("/app.js", get(web::app_js))
+        .route("/style.css", get(web::style_css))
+        .route("/vendor/three.module.min.js", get(web::three_js))
+        .route("/vendor/three.core.min.js", get(web::three_core_js))
+        .route("/vendor/OrbitControls.js", get(web::orbit_js))
         .fallback(routes::not_found)
         .method_not_allowed_fallback(routes::method_not_allowed)
         .layer(axum::middleware::from_fn_with_state(state.clone(), authorize))
@@ -162,7 +179,14 @@ fn same_key(given: &str, key: &str) -> bool {
 
 async fn authorize(State(s): State<Arc<AppState>>, req: Request, next: Next) -> Response {
     let path = req.uri().path();
-    if path == "/health" {
+    // Liveness, and the page's static files (the page asks for the key).
+    let public = path == "/health"
+        || (req.method() == HttpMethod::GET
+            && (path == "/"
+                || path == "/app.js"
+                || path == "/style.css"
+                || path.starts_with("/vendor/")));
+    if public {
         return next.run(req).await;
     }
     let write = is_write(req.method(), path);

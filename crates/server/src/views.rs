@@ -110,6 +110,8 @@ pub struct ShapeView {
     pub upload_bytes: u64,
     /// Whether `GET /shapes/{id}/model` can return the original file.
     pub has_model: bool,
+    /// The shape's picture.
+    pub thumbnail: String,
     pub collection: Option<String>,
     pub created_at: String,
     /// Vertices, faces, components, boundary and non-manifold edges, area,
@@ -136,6 +138,7 @@ impl From<&ShapeRecord> for ShapeView {
             content_hash: r.content_hash.clone(),
             upload_bytes: r.upload_bytes,
             has_model: r.upload_kept,
+            thumbnail: format!("/shapes/{}/thumbnail.png", r.id),
             collection: r.collection.clone(),
             created_at: time(r.created_ms),
             mesh: serde_json::to_value(&r.stats).unwrap_or(Value::Null),
@@ -169,6 +172,8 @@ pub struct MatchView {
     pub name: String,
     pub distance: f32,
     pub rank: usize,
+    /// The shape's picture.
+    pub thumbnail: String,
 }
 
 impl From<&Match> for MatchView {
@@ -178,6 +183,7 @@ impl From<&Match> for MatchView {
             name: m.name.clone(),
             distance: m.distance,
             rank: m.rank,
+            thumbnail: format!("/shapes/{}/thumbnail.png", m.id),
         }
     }
 }

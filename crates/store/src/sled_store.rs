@@ -128,11 +128,35 @@ impl SledStore {
     /// an older schema and refusing a newer one.
     pub fn open(path: impl AsRef<Path>, options: StoreOptions) -> Result<SledStore> {
         let path = path.as_ref().to_path_buf();
-        let db = sled::Config::new()
-            .path(&path)
-            .cache_capacity(options.cache_bytes)
-            .open()
-            .map_err(|e| StoreError::Engine(format!("cannot open {}: {e}", path.display())))?;
+        // sled releases its file lock from a background thread shortly after
+        // the last handle of a database is dropped, so reopening at once (a
+        // restart in the same process) can find it still held: retry for a
+        // few seconds before reporting the store as in use.
+        let started = std::time::Instant::now();
+        let db = loop {
+            match sled::Config::new()
+                .path(&path)
+                .cache_capacity(options.cache_bytes)
+                .open()
+            {
+                Ok(db) => break db,
+                Err(e) if e.to_string().contains("could not acquire lock") => {
+                    if started.elapsed() > std::time::Duration::from_secs(5) {
+                        return Err(StoreError::Engine(format!(
+                            "the store at {} is in use by another process (a running `heatseek serve` or `heatseek ingest`?): {e}",
+                            path.display()
+                        )));
+                    }
+                    std::thread::sleep(std::time::Duration::from_millis(25));
+                }
+                Err(e) => {
+                    return Err(StoreError::Engine(format!(
+                        "cannot open {}: {e}",
+                        path.display()
+                    )))
+                }
+            }
+        };
         crate::schema::prepare(&db, &path)?;
         let tree = |name: &str| db.open_tree(name);
         Ok(SledStore {
