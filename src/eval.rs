@@ -65,6 +65,15 @@ pub struct Args {
     /// With --make-benchmark: the seed of every transformation.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Evaluate one half of the classes only (1 or 2): pose classes and
+    /// negatives are split in two by a hash of their names (with
+    /// --split-seed), so that parameters can be chosen on one half and
+    /// reported on the other.
+    #[arg(long, value_parser = clap::value_parser!(u8).range(1..=2))]
+    half: Option<u8>,
+    /// The seed of the split into halves.
+    #[arg(long, default_value_t = 1)]
+    split_seed: u64,
     /// With --make-benchmark: transformation strengths (1 mild … 5 strong).
     #[arg(long, value_delimiter = ',', default_value = "1,3,5")]
     strengths: Vec<u32>,
@@ -90,6 +99,10 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
             .with_context(|| format!("reading {}", labels_path.display()))?,
     )
     .map_err(|e| anyhow::anyhow!("{}: {e}", labels_path.display()))?;
+    let labels = match args.half {
+        None => labels,
+        Some(h) => half_of(labels, h, args.split_seed),
+    };
     let out = args.out.clone().unwrap_or_else(|| dir.join("report"));
     std::fs::create_dir_all(&out)?;
     let methods: Vec<Method> = args
@@ -105,6 +118,9 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         store.data = Some(out.join("store"));
     }
     let files: Vec<PathBuf> = labels.iter().map(|l| dir.join(&l.file)).collect();
+    let half_note = args.half.map_or(String::new(), |h| {
+        format!(", half {h} of split {}", args.split_seed)
+    });
     let t = Instant::now();
     let ingest = crate::ingest::Args {
         paths: files.clone(),
@@ -157,8 +173,9 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
 
     // 3. Rankings through the library, per method.
     let mut md = format!(
-        "# Evaluation of {}\n\n{} labelled files ({} distinct stored shapes, {} left out), vocabulary {:?}; ingest {:.1} s\n\n",
+        "# Evaluation of {}{}\n\n{} labelled files ({} distinct stored shapes, {} left out), vocabulary {:?}; ingest {:.1} s\n\n",
         dir.display(),
+        half_note,
         kept.len(),
         ids.iter().collect::<std::collections::HashSet<_>>().len(),
         labels.len() - kept.len(),
@@ -247,6 +264,8 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         out.join("report.json"),
         serde_json::to_string_pretty(&json!({
             "dir": dir,
+            "half": args.half,
+            "split_seed": args.split_seed,
             "shapes": kept.len(),
             "left_out": labels.len() - kept.len(),
             "vocabulary": library.vocabulary().map(|v| v.version),
@@ -267,4 +286,41 @@ fn method_title(m: Method) -> &'static str {
         Method::Bof => "BoF",
         Method::Shapedna => "Shape DNA",
     }
+}
+
+/// The labels of one half of the classes: positives' classes and negatives'
+/// classes are each sorted by a hash of (seed, name) and dealt alternately
+/// into halves 1 and 2, so both halves get about as many of each.
+fn half_of(labels: Vec<Label>, half: u8, seed: u64) -> Vec<Label> {
+    let mut size: HashMap<&str, usize> = HashMap::new();
+    for l in &labels {
+        *size.entry(l.class.as_str()).or_default() += 1;
+    }
+    let hash = |name: &str| {
+        // FNV-1a over the seed and the name: stable across runs and builds.
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325 ^ seed;
+        for b in name.bytes() {
+            h ^= b as u64;
+            h = h.wrapping_mul(0x0100_0000_01b3);
+        }
+        h
+    };
+    let mut chosen = std::collections::HashSet::new();
+    for negatives in [false, true] {
+        let mut classes: Vec<&str> = size
+            .iter()
+            .filter(|(_, &n)| (n == 1) == negatives)
+            .map(|(c, _)| *c)
+            .collect();
+        classes.sort_by_key(|c| (hash(c), c.to_string()));
+        for (i, c) in classes.into_iter().enumerate() {
+            if (i % 2) as u8 + 1 == half {
+                chosen.insert(c.to_string());
+            }
+        }
+    }
+    labels
+        .into_iter()
+        .filter(|l| chosen.contains(&l.class))
+        .collect()
 }

@@ -136,4 +136,47 @@ fn make_benchmark_then_evaluate_it() {
     }
     let csv = std::fs::read_to_string(report.join("ranks.csv")).unwrap();
     assert_eq!(csv.lines().count(), 1 + 3 * 27);
+
+    // Halves: disjoint classes that together make the whole benchmark, the
+    // store reused (nothing ingested again).
+    let mut shapes = 0;
+    let mut classes = Vec::new();
+    for half in ["1", "2"] {
+        let out_dir = dir.path().join(format!("half{half}"));
+        let out = heatseek()
+            .arg("eval")
+            .arg(&bench)
+            .arg("--out")
+            .arg(&out_dir)
+            .arg("--data")
+            .arg(report.join("store"))
+            .args(["--half", half, "--methods", "ssbof"])
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let json: Value =
+            serde_json::from_str(&std::fs::read_to_string(out_dir.join("report.json")).unwrap())
+                .unwrap();
+        assert_eq!(json["half"], half.parse::<u64>().unwrap());
+        shapes += json["shapes"].as_u64().unwrap();
+        let csv = std::fs::read_to_string(out_dir.join("ranks.csv")).unwrap();
+        let mut c: Vec<String> = csv
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').nth(2).unwrap().to_string())
+            .collect();
+        c.sort();
+        c.dedup();
+        assert!(!c.is_empty());
+        classes.push(c);
+    }
+    assert_eq!(shapes, 28, "the halves partition the labelled files");
+    assert!(
+        classes[0].iter().all(|c| !classes[1].contains(c)),
+        "{classes:?}"
+    );
 }
