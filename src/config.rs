@@ -90,9 +90,27 @@ fn env_value(value: &str) -> toml::Value {
 
 /// Deep merge: tables merge key by key, other values are replaced.
 fn merge(base: &mut toml::Table, over: toml::Table) {
+    merge_at(base, over, "")
+}
+
+/// Tables that hold a choice (an enum: one key naming the variant) are
+/// replaced, not merged: `[pipeline.signature.wks]` in a file must replace
+/// the default `[pipeline.signature.hks]`, not sit beside it.
+const CHOICES: [&str; 1] = ["pipeline.signature"];
+
+fn merge_at(base: &mut toml::Table, over: toml::Table, path: &str) {
     for (k, v) in over {
+        let here = if path.is_empty() {
+            k.clone()
+        } else {
+            format!("{path}.{k}")
+        };
         match (base.get_mut(&k), v) {
-            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
+            (Some(toml::Value::Table(b)), toml::Value::Table(o))
+                if !CHOICES.contains(&here.as_str()) || o.keys().all(|key| b.contains_key(key)) =>
+            {
+                merge_at(b, o, &here)
+            }
             (_, v) => {
                 base.insert(k, v);
             }
@@ -138,6 +156,24 @@ mod tests {
             heatseek_descriptor::SigmaRule::Hard
         );
         assert_eq!(c.data, PathBuf::from("/srv/shapes"));
+        // Another signature replaces the default one; a key of the same
+        // signature is merged into it.
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("c.toml");
+        std::fs::write(&path, "[pipeline.signature.wks]\nenergies = 8\n").unwrap();
+        let c = Config::load_with_env(Some(&path), []).unwrap();
+        match c.pipeline.signature {
+            heatseek_descriptor::SignatureParams::Wks(w) => assert_eq!(w.energies, 8),
+            other => panic!("{other:?}"),
+        }
+        std::fs::write(&path, "[pipeline.signature.hks]\nscales = 9\n").unwrap();
+        let c = Config::load_with_env(Some(&path), []).unwrap();
+        match c.pipeline.signature {
+            heatseek_descriptor::SignatureParams::Hks(h) => {
+                assert_eq!((h.scales, h.t0), (9, 1024.0))
+            }
+            other => panic!("{other:?}"),
+        }
         let typo = [("HEATSEEK_PIPELINE__EIGENPAIR".to_string(), "1".to_string())];
         assert!(Config::load_with_env(None, typo).is_err());
     }

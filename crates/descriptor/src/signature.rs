@@ -43,6 +43,7 @@ impl SignatureParams {
 /// HKS time scales t_i = t0·α^(i−1), i = 1..scales (the paper: t0 = 1024,
 /// α = 1.32, 6 scales, so t = 1024 … ≈ 4100, on shapes of area A0).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct HksParams {
     pub t0: f64,
     pub alpha: f64,
@@ -73,6 +74,7 @@ impl HksParams {
 /// Fourier transform removes the shift. The first `frequencies` magnitudes
 /// are kept.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct SiHksParams {
     pub alpha: f64,
     pub tau_min: f64,
@@ -96,6 +98,7 @@ impl Default for SiHksParams {
 /// WKS: `energies` log-energies spread evenly over [log λ_1, log λ_k], each a
 /// Gaussian band of width `variance_factor` × the spacing.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct WksParams {
     pub energies: usize,
     pub variance_factor: f64,
