@@ -98,6 +98,15 @@ try {
   const count = await page.$$eval('#library .result-card', (els) => els.length);
   check(count >= 9, `the library shows ${count} shapes`);
   check(pageErrors.length === 0, `no script errors (${pageErrors.join('; ')})`);
+
+  // A narrow screen: nothing wider than the viewport.
+  const phone = await browser.newPage({ viewport: { width: 390, height: 844 } });
+  await phone.goto(BASE);
+  await phone.setInputFiles('#file', QUERY);
+  await phone.waitForSelector('#results .result-card', { timeout: 120000 });
+  const overflow = await phone.evaluate(() => document.documentElement.scrollWidth - window.innerWidth);
+  check(overflow <= 1, `the page fits a 390 px wide screen (overflow ${overflow} px)`);
+  await phone.screenshot({ path: path.join(OUT, 'narrow.png'), fullPage: true });
 } finally {
   await browser.close();
 }
