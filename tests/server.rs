@@ -781,3 +781,26 @@ fn bad_input_gets_its_status_and_json_error_and_loses_nothing() {
     );
     assert!(h.header("x-request-id").is_some_and(|v| !v.is_empty()));
 }
+
+#[test]
+fn a_full_queue_answers_429_with_retry_after_and_stores_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(
+        &dir.path().join("data"),
+        &[("HEATSEEK_SERVER__MAX_QUEUE", "0")],
+    );
+    let body = write::obj(&icosphere(1.0, 3));
+    let a = call(
+        "POST",
+        &server.url("/shapes?name=s.obj"),
+        Some((&body, "model/obj")),
+        &[],
+    );
+    assert_eq!((a.status, a.error_code().as_str()), (429, "queue_full"));
+    assert_eq!(a.header("retry-after"), Some("1"));
+    assert_eq!(get(&server.url("/shapes")).json()["total"], 0);
+    assert!(get(&server.url("/tasks")).json()["results"]
+        .as_array()
+        .unwrap()
+        .is_empty());
+}
