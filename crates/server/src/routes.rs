@@ -138,6 +138,9 @@ pub async fn upload(
     req: Request,
 ) -> Result<Response, ApiError> {
     check_length(req.headers(), s.config.max_body_bytes)?;
+    // The body (within the limit) is read before a refusal, so that a
+    // client still sending it gets the answer, not a reset connection.
+    let models = models(req, &p.model(), s.config.max_body_bytes).await?;
     let waiting = s.worker.queue_len();
     if waiting >= s.config.max_queue {
         return Err(ApiError::busy(
@@ -146,7 +149,6 @@ pub async fn upload(
             format!("{waiting} uploads are waiting to be processed; retry later"),
         ));
     }
-    let models = models(req, &p.model(), s.config.max_body_bytes).await?;
     let many = models.len() > 1;
     // Refuse unusable models now, with the loader's reason, rather than
     // acknowledge them and fail their task later.
