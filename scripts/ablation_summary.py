@@ -9,7 +9,7 @@ for f in sorted(glob.glob(f'{out}/*-h[12]/report.json')):
     for m, rs in r['methods'].items():
         a = [x for x in rs if x['transformation'] == 'All'][0]
         rows.setdefault((cfg, m), {})[h] = a
-order = ['paper','default','hard','v16','v128','t256','t4096','sihks','wks']
+order = ['paper','default','hard','sf1','sf4','v16','v128','v256','hard-v128','t256','t4096','sihks','wks']
 print('| configuration | method | EER h1 | FPR@1% h1 | mAP h1 | NN h1 | EER h2 | FPR@1% h2 | mAP h2 | NN h2 |')
 print('|---|---|---|---|---|---|---|---|---|---|')
 for cfg in order + sorted({c for c,_ in rows} - set(order)):
