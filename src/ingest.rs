@@ -98,6 +98,22 @@ pub struct Args {
 
 pub const EXTENSIONS: [&str; 6] = ["obj", "gltf", "glb", "off", "ply", "stl"];
 
+/// A model file's bytes as they will be stored: a `.gltf`'s external
+/// buffers are embedded now, while its folder is at hand (the queue keeps
+/// only the file's bytes).
+pub fn read_model(path: &Path) -> Result<Vec<u8>, String> {
+    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let gltf = path
+        .extension()
+        .is_some_and(|x| x.eq_ignore_ascii_case("gltf"));
+    match (gltf, path.parent()) {
+        (true, Some(folder)) => {
+            heatseek_mesh::embed_external_buffers(&bytes, folder).map_err(|e| e.to_string())
+        }
+        _ => Ok(bytes),
+    }
+}
+
 /// Mesh files under `paths`, each with the root it was found under.
 pub fn collect(paths: &[PathBuf]) -> anyhow::Result<Vec<(PathBuf, PathBuf)>> {
     fn walk(root: &Path, dir: &Path, out: &mut Vec<(PathBuf, PathBuf)>) -> anyhow::Result<()> {
@@ -275,20 +291,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         }
         let mut uploads = Vec::new();
         for (root, path) in chunk {
-            let read = std::fs::read(path)
-                .map_err(|e| e.to_string())
-                .and_then(|b| {
-                    // A .gltf's external buffers are embedded now, while its
-                    // folder is at hand: the queue keeps only the file's bytes.
-                    let gltf = path
-                        .extension()
-                        .is_some_and(|x| x.eq_ignore_ascii_case("gltf"));
-                    match (gltf, path.parent()) {
-                        (true, Some(folder)) => heatseek_mesh::embed_external_buffers(&b, folder)
-                            .map_err(|e| e.to_string()),
-                        _ => Ok(b),
-                    }
-                });
+            let read = read_model(path);
             let bytes = match read {
                 Ok(b) => b,
                 Err(e) => {

@@ -100,7 +100,7 @@ fn error_text(a: &Answer) -> (String, String) {
     )
 }
 
-fn encode_query(s: &str) -> String {
+pub fn encode_query(s: &str) -> String {
     percent_encoding::utf8_percent_encode(s, percent_encoding::NON_ALPHANUMERIC).to_string()
 }
 
@@ -170,14 +170,7 @@ pub fn ingest(
                     .unwrap_or(&path)
                     .to_string_lossy()
                     .into_owned();
-                let bytes = std::fs::read(&path).map_err(|e| e.to_string()).and_then(|b| {
-                    if path.extension().is_some_and(|x| x.eq_ignore_ascii_case("gltf")) {
-                        heatseek_mesh::embed_external_buffers(&b, path.parent().unwrap_or(&root))
-                            .map_err(|e| e.to_string())
-                    } else {
-                        Ok(b)
-                    }
-                });
+                let bytes = crate::ingest::read_model(&path);
                 let mut r = report.lock().unwrap_or_else(|e| e.into_inner());
                 let bytes = match bytes {
                     Ok(b) => b,

@@ -10,9 +10,8 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
 
-use anyhow::Context as _;
 use heatseek_ingest::{process, Method};
-use heatseek_mesh::{Format, Input};
+use heatseek_mesh::Input;
 use serde_json::{json, Value};
 
 use crate::ingest::{open_library, StoreArgs};
@@ -48,17 +47,11 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         .method
         .parse()
         .map_err(|e: String| anyhow::anyhow!(e))?;
-    let mut bytes =
-        std::fs::read(&args.model).with_context(|| format!("reading {}", args.model.display()))?;
+    let bytes = crate::ingest::read_model(&args.model).map_err(|e| anyhow::anyhow!(e))?;
     let file_name = args
         .model
         .file_name()
         .map(|n| n.to_string_lossy().into_owned());
-    if Format::from_file_name(file_name.as_deref().unwrap_or("")) == Some(Format::Gltf) {
-        if let Some(folder) = args.model.parent() {
-            bytes = heatseek_mesh::embed_external_buffers(&bytes, folder)?;
-        }
-    }
     let answer: Value = match &args.server {
         Some(url) => {
             let client = crate::remote::Client::new(url, args.key.clone());
@@ -66,16 +59,10 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
                 "/search?k={}&method={}&filename={}",
                 args.k,
                 method.name(),
-                percent_encoding::utf8_percent_encode(
-                    file_name.as_deref().unwrap_or(""),
-                    percent_encoding::NON_ALPHANUMERIC
-                )
+                crate::remote::encode_query(file_name.as_deref().unwrap_or(""))
             );
             if let Some(c) = &args.collection {
-                path.push_str(&format!(
-                    "&collection={}",
-                    percent_encoding::utf8_percent_encode(c, percent_encoding::NON_ALPHANUMERIC)
-                ));
+                path.push_str(&format!("&collection={}", crate::remote::encode_query(c)));
             }
             let a = client.call_retrying("POST", &path, Some(&bytes), 10)?;
             if a.status != 200 {

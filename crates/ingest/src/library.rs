@@ -492,11 +492,17 @@ impl Library {
             spectrum: processed.spectrum_info.clone(),
             shape_dna: processed.shape_dna.clone(),
         };
+        // Encode outside the writer lock (it costs as much as the signature),
+        // then again under it only if a switch came in between.
+        let encode = |v: &VocabularyRecord| -> Result<_, LibraryError> {
+            Ok((v.version, processed.encode(&v.vocabulary, v.ssbof_time)?))
+        };
+        let early = self.vocabulary().map(|v| encode(&v)).transpose()?;
         let _w = self.lock_writer();
-        let vocabulary = self.vocabulary();
-        let encoding = match &vocabulary {
-            Some(v) => Some((v.version, processed.encode(&v.vocabulary, v.ssbof_time)?)),
-            None => None,
+        let encoding = match (self.vocabulary(), early) {
+            (None, _) => None,
+            (Some(v), Some(e)) if e.0 == v.version => Some(e),
+            (Some(v), _) => Some(encode(&v)?),
         };
         let shape = IngestedShape {
             record: record.clone(),
@@ -701,11 +707,12 @@ impl Library {
             bof.remove(id);
             ssbof.remove(id);
         }
-        // Tags follow the collections of the live snapshot.
+        // Tags follow the collections of the live snapshot (re-inserted only
+        // where they differ from the untagged insert above).
         let ids: Vec<ShapeId> = bof.ids().to_vec();
         for id in ids {
             let tag = tags[&id];
-            if tag != 0 {
+            if bof.tag(id) != Some(tag) {
                 let (b, s) = (
                     bof.get(id).unwrap().to_vec(),
                     ssbof.get(id).unwrap().to_vec(),

@@ -287,19 +287,7 @@ pub async fn get_shape(
 pub async fn get_model(State(s): State<SharedState>, Id(id): Id) -> Result<Response, ApiError> {
     let store = s.store().clone();
     blocking(move || {
-        let r = store.shape(id)?.ok_or_else(|| {
-            ApiError::not_found("shape_not_found", format!("shape {id} not found"))
-        })?;
-        let bytes = match r.upload_kept {
-            true => store.upload(&r.content_hash)?,
-            false => None,
-        }
-        .ok_or_else(|| {
-            ApiError::not_found(
-                "model_not_kept",
-                format!("the original file of shape {id} was not kept (store.keep_uploads)"),
-            )
-        })?;
+        let (bytes, r) = crate::web::stored_model(store.as_ref(), id)?;
         let content_type = r
             .format
             .parse::<heatseek_mesh::Format>()

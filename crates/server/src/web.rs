@@ -73,7 +73,7 @@ fn png(bytes: Vec<u8>) -> Response {
 }
 
 /// The original upload of a stored shape (with its name, for the format).
-fn stored_model(
+pub(crate) fn stored_model(
     store: &dyn heatseek_store::Store,
     id: u64,
 ) -> Result<(Vec<u8>, heatseek_store::ShapeRecord), ApiError> {
@@ -180,8 +180,13 @@ fn mesh_json(
     let hks = match t {
         None => None,
         Some(t) => {
-            // The same pipeline as an upload, for the same eigenbasis.
-            let p = process(input, mesh, params)?;
+            // The same pipeline as an upload, for the same eigenbasis (no
+            // thumbnail: only the spectrum is wanted).
+            let params = PipelineParams {
+                thumbnail_size: 0,
+                ..params.clone()
+            };
+            let p = process(input, mesh, &params)?;
             let sp = &p.spectrum;
             let k = sp.eigenvalues.len();
             let weights: Vec<f64> = sp.eigenvalues.iter().map(|l| (-l * t).exp()).collect();
