@@ -158,10 +158,11 @@ pub fn run(args: &StoreArgs) -> anyhow::Result<ExitCode> {
     let mut stats = None;
     for _ in 0..args.repeat.max(1) {
         let t = Instant::now();
-        let lib = Library::open(
+        let lib = Library::open_with(
             dyn_store.clone(),
             config.pipeline.clone(),
             config.vocabulary.clone(),
+            config.ranking.clone(),
         )?;
         loads.push(t.elapsed().as_secs_f64());
         stats = Some(lib.stats());
@@ -236,10 +237,11 @@ pub fn run(args: &StoreArgs) -> anyhow::Result<ExitCode> {
         );
     }
     if args.retrain {
-        let lib = Library::open(
+        let lib = Library::open_with(
             dyn_store.clone(),
             config.pipeline.clone(),
             config.vocabulary.clone(),
+            config.ranking.clone(),
         )?;
         let mut marks = Vec::new();
         let t = Instant::now();
@@ -264,21 +266,53 @@ pub fn run(args: &StoreArgs) -> anyhow::Result<ExitCode> {
             json!(lib.len() as f64 / encode.max(1e-9)),
         );
     }
-    // A search, to show the loaded index answers.
-    let lib = Library::open(
-        dyn_store,
-        config.pipeline.clone(),
-        config.vocabulary.clone(),
-    )?;
-    let id = sizes[0].1;
-    let t = Instant::now();
-    let r = lib.similar(id, Method::Ssbof, 10, None)?;
-    println!(
-        "similar({id}, ssbof, k = 10) over {} shapes: {:.2} ms",
-        lib.len(),
-        t.elapsed().as_secs_f64() * 1e3
-    );
-    anyhow::ensure!(!r.matches.is_empty() || lib.len() == 1);
+    // Search latency, the paper's comparison (raw bags, no expansion) and
+    // the configured `[ranking]` side by side on the same index: median of
+    // 21 similar-by-id queries, k = 10.
+    let ids: Vec<u64> = sizes
+        .iter()
+        .step_by((sizes.len() / 21).max(1))
+        .map(|s| s.1)
+        .take(21)
+        .collect();
+    for (label, ranking) in [
+        ("paper", heatseek_ingest::RankingParams::paper()),
+        ("configured", config.ranking.clone()),
+    ] {
+        let lib = Library::open_with(
+            dyn_store.clone(),
+            config.pipeline.clone(),
+            config.vocabulary.clone(),
+            ranking.clone(),
+        )?;
+        if lib.vocabulary().is_none() {
+            break;
+        }
+        for method in [Method::Ssbof, Method::Bof] {
+            let mut ms = Vec::with_capacity(ids.len());
+            for &id in &ids {
+                let t = Instant::now();
+                let r = lib.similar(id, method, 10, None)?;
+                ms.push(t.elapsed().as_secs_f64() * 1e3);
+                anyhow::ensure!(!r.matches.is_empty() || lib.len() == 1);
+            }
+            ms.sort_by(f64::total_cmp);
+            let median = ms[ms.len() / 2];
+            println!(
+                "similar({}, k = 10) over {} shapes, {label} ranking {:?}/{}: median {:.2} ms of {}",
+                method.name(),
+                lib.len(),
+                ranking.bag_normalization,
+                ranking.query_expansion,
+                median,
+                ms.len()
+            );
+            report.insert(
+                format!("similar_{}_{label}_median_ms", method.name()),
+                json!(median),
+            );
+        }
+    }
     if args.json {
         println!("{}", serde_json::Value::Object(report));
     }

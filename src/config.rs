@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context as _;
 use heatseek_descriptor::VocabularyParams;
-use heatseek_ingest::{PipelineParams, WorkerConfig};
+use heatseek_ingest::{PipelineParams, RankingParams, WorkerConfig};
 use heatseek_mesh::LoadOptions;
 use heatseek_store::StoreOptions;
 
@@ -28,6 +28,8 @@ pub struct Config {
     pub store: StoreOptions,
     pub pipeline: PipelineParams,
     pub vocabulary: VocabularyParams,
+    /// How bags are compared at search time.
+    pub ranking: RankingParams,
     pub worker: WorkerConfig,
     pub server: heatseek_server::ServerConfig,
 }
@@ -133,6 +135,7 @@ mod tests {
         assert_eq!(c.mesh.max_node_depth, d.max_node_depth);
         assert_eq!(c.pipeline, PipelineParams::default());
         assert_eq!(c.vocabulary, VocabularyParams::default());
+        assert_eq!(c.ranking, RankingParams::default());
         assert_eq!(c.worker, WorkerConfig::default());
         assert_eq!(c.store, StoreOptions::default());
         assert_eq!(c.server, heatseek_server::ServerConfig::default());
@@ -143,7 +146,9 @@ mod tests {
     fn environment_variables_override_the_file() {
         let env = [
             ("HEATSEEK_PIPELINE__EIGENPAIRS", "150"),
-            ("HEATSEEK_VOCABULARY__SIGMA_RULE", "hard"),
+            ("HEATSEEK_VOCABULARY__SIGMA_RULE", "center_distance"),
+            ("HEATSEEK_RANKING__QUERY_EXPANSION", "0"),
+            ("HEATSEEK_RANKING__BAG_NORMALIZATION", "none"),
             ("HEATSEEK_DATA", "/srv/shapes"),
             ("HEATSEEK_LOG", "debug"),
             ("PATH", "/bin"),
@@ -153,8 +158,9 @@ mod tests {
         assert_eq!(c.pipeline.eigenpairs, 150);
         assert_eq!(
             c.vocabulary.sigma_rule,
-            heatseek_descriptor::SigmaRule::Hard
+            heatseek_descriptor::SigmaRule::CenterDistance
         );
+        assert_eq!(c.ranking, heatseek_ingest::RankingParams::paper());
         assert_eq!(c.data, PathBuf::from("/srv/shapes"));
         // Another signature replaces the default one; a key of the same
         // signature is merged into it.

@@ -48,10 +48,11 @@ pub fn open_library(config: &Config) -> anyhow::Result<Arc<Library>> {
     let store = SledStore::open(&config.data, config.store.clone())
         .with_context(|| format!("opening the store at {}", config.data.display()))?;
     let store: Arc<dyn Store> = Arc::new(store);
-    Ok(Arc::new(Library::open(
+    Ok(Arc::new(Library::open_with(
         store,
         config.pipeline.clone(),
         config.vocabulary.clone(),
+        config.ranking.clone(),
     )?))
 }
 

@@ -10,6 +10,7 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::sync::Arc;
 
+use heatseek_ingest::ranking::normalize_bag;
 use heatseek_ingest::{Library, Method, PipelineParams};
 use heatseek_mesh::shapes::{bent, capsule, ellipsoid, icosphere, rotation, torus, transformed};
 use heatseek_mesh::write::{self, GltfOptions, PlyEncoding};
@@ -113,8 +114,15 @@ fn check_consistent(data: &Path, files: &BTreeMap<String, String>) -> Arc<Librar
         );
         assert!(store.summary(s.id).unwrap().is_some());
         let e = store.encoding(v, s.id).unwrap().expect("encoded");
-        assert_eq!(library.vector(s.id, Method::Ssbof).unwrap(), e.ssbof);
-        assert_eq!(library.vector(s.id, Method::Bof).unwrap(), e.bof);
+        let norm = library.ranking().bag_normalization;
+        assert_eq!(
+            library.vector(s.id, Method::Ssbof).unwrap(),
+            normalize_bag(&e.ssbof, norm)
+        );
+        assert_eq!(
+            library.vector(s.id, Method::Bof).unwrap(),
+            normalize_bag(&e.bof, norm)
+        );
         assert_eq!(library.vector(s.id, Method::Shapedna).unwrap(), s.shape_dna);
     }
     assert_eq!(library.len(), shapes.len());
@@ -245,7 +253,10 @@ fn check_consistent_allowing_retrain(
     let v = library.store().current_vocabulary().unwrap().unwrap();
     for id in library.ids() {
         let e = library.store().encoding(v, id).unwrap().unwrap();
-        assert_eq!(library.vector(id, Method::Ssbof).unwrap(), e.ssbof);
+        assert_eq!(
+            library.vector(id, Method::Ssbof).unwrap(),
+            normalize_bag(&e.ssbof, library.ranking().bag_normalization)
+        );
     }
     library
 }

@@ -34,8 +34,8 @@ pub use kmeans::{kmeans, KMeans, KMeansOptions};
 pub use points::PointSet;
 pub use shape_dna::{shape_dna, shape_dna_distance};
 pub use signature::{
-    heat_kernel_signature, scale_invariant_hks, signature, wave_kernel_signature, HksParams,
-    SiHksParams, SignatureParams, WksParams,
+    heat_kernel_signature, log_heat_kernel_signature, scale_invariant_hks, signature,
+    wave_kernel_signature, HksParams, SiHksParams, SignatureParams, WksParams,
 };
 pub use spectrum::Spectrum;
 pub use summary::{ShapeSummary, SummaryParams};

@@ -21,11 +21,15 @@ pub enum SignatureParams {
     SiHks(SiHksParams),
     /// Wave kernel signature (Aubry, Schlickewei, Cremers 2011).
     Wks(WksParams),
+    /// log K_t(x, x) at the HKS time scales, without eq. 4's normalization
+    /// (heatseek's default; see [`log_heat_kernel_signature`]). Last, so
+    /// that stored values of the other variants keep their tag.
+    LogHks(HksParams),
 }
 
 impl Default for SignatureParams {
     fn default() -> Self {
-        SignatureParams::Hks(HksParams::default())
+        SignatureParams::LogHks(HksParams::default())
     }
 }
 
@@ -33,7 +37,7 @@ impl SignatureParams {
     /// The dimension D of p(x).
     pub fn dim(&self) -> usize {
         match self {
-            SignatureParams::Hks(p) => p.scales,
+            SignatureParams::Hks(p) | SignatureParams::LogHks(p) => p.scales,
             SignatureParams::SiHks(p) => p.frequencies,
             SignatureParams::Wks(p) => p.energies,
         }
@@ -119,6 +123,7 @@ pub fn signature(spectrum: &Spectrum, params: &SignatureParams) -> PointSet {
         SignatureParams::Hks(p) => heat_kernel_signature(spectrum, p),
         SignatureParams::SiHks(p) => scale_invariant_hks(spectrum, p),
         SignatureParams::Wks(p) => wave_kernel_signature(spectrum, p),
+        SignatureParams::LogHks(p) => log_heat_kernel_signature(spectrum, p),
     }
 }
 
@@ -132,6 +137,39 @@ pub fn heat_kernel_signature(spectrum: &Spectrum, params: &HksParams) -> PointSe
     });
     let mut h = diagonal_sums(spectrum, &g);
     normalize_rows(&mut h);
+    h
+}
+
+/// Log heat kernel signature: p_i(x) = log K_{t_i}(x, x), the same sums as
+/// [`heat_kernel_signature`] without eq. 4's c(x).
+///
+/// Why: on the paper's time scales K_t(x, x) decays at nearly the same rate
+/// everywhere, so after eq. 4 every p(x) is almost the same unit vector and
+/// the information left is a small angle; the magnitude (how much heat stays
+/// at x: high at extremities, low on the trunk) is what it threw away. The
+/// log keeps it, and makes the k-means distances relative (a factor on
+/// K_t is a shift), which suits values that span decades. On the study's
+/// first half this alone took the SS-BoF "All" EER from 15% to 13% with
+/// hard quantization (README, retrieval quality).
+///
+/// Output: #V by `scales`; rows of invalid (Dirichlet) vertices are 0.
+pub fn log_heat_kernel_signature(spectrum: &Spectrum, params: &HksParams) -> PointSet {
+    let times = params.times();
+    let g = Mat::from_fn(spectrum.eigenvalues.len(), times.len(), |j, i| {
+        (-spectrum.eigenvalues[j] * times[i]).exp()
+    });
+    let mut h = diagonal_sums(spectrum, &g);
+    for x in 0..spectrum.len() {
+        let row = &mut h.data[x * h.dim..(x + 1) * h.dim];
+        if spectrum.valid[x] {
+            // K_t(x, x) > 0 in exact arithmetic; the floor only guards
+            // round-off on a vertex the truncated sum nearly misses.
+            row.iter_mut()
+                .for_each(|v| *v = v.max(f64::MIN_POSITIVE).ln());
+        } else {
+            row.iter_mut().for_each(|v| *v = 0.0);
+        }
+    }
     h
 }
 

@@ -40,7 +40,9 @@ impl Default for VocabularyParams {
     fn default() -> Self {
         VocabularyParams {
             words: 48,
-            sigma_rule: SigmaRule::ClusterSize,
+            // Hard: with the log-HKS, soft assignment by either of the
+            // paper's σ rules ranked worse on the study's first half.
+            sigma_rule: SigmaRule::Hard,
             sigma_factor: 2.0,
             max_samples: 100_000,
             restarts: 4,

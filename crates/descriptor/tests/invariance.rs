@@ -2,8 +2,9 @@
 //! uniform scaling must not change them.
 
 use heatseek_descriptor::{
-    encode, heat_kernel_signature, shape_dna, BagOfFeatures, HksParams, PointSet, ShapeSummary,
-    SignatureParams, SpatialBag, Spectrum, SummaryParams, Vocabulary, VocabularyParams,
+    encode, heat_kernel_signature, log_heat_kernel_signature, shape_dna, BagOfFeatures, HksParams,
+    PointSet, ShapeSummary, SigmaRule, SignatureParams, SpatialBag, Spectrum, SummaryParams,
+    Vocabulary, VocabularyParams,
 };
 use heatseek_mesh::shapes::{icosphere, rotation, transformed};
 use heatseek_mesh::Mesh;
@@ -74,9 +75,12 @@ fn vocabulary(mesh: &Mesh) -> Vocabulary {
     Vocabulary::train(
         &hks,
         &s.mass,
-        SignatureParams::default(),
+        SignatureParams::Hks(HksParams::default()),
         &VocabularyParams {
             words: 16,
+            // Soft bags: their invariance is continuous, so the tolerances
+            // below can be tight.
+            sigma_rule: SigmaRule::ClusterSize,
             ..VocabularyParams::default()
         },
     )
@@ -156,7 +160,7 @@ fn summary_reencoding_is_close_to_the_exact_bags() {
     let summary = ShapeSummary::build(
         &s,
         &hks,
-        &SignatureParams::default(),
+        &SignatureParams::Hks(HksParams::default()),
         &SummaryParams::default(),
     )
     .unwrap();
@@ -186,4 +190,75 @@ fn spatial_bag_packing_preserves_the_full_l1_distance() {
     assert!((pa.distance(&pb) - full).abs() < 1e-12);
     assert_eq!(pa.get(3, 1), a[(3, 1)]);
     assert_eq!(pa.get(2, 2), a[(2, 2)]);
+}
+
+#[test]
+fn log_hks_is_eq4_without_the_normalization_and_scale_invariant() {
+    let mesh = blob();
+    let s = spectrum(&mesh);
+    let p = HksParams::default();
+    let log = log_heat_kernel_signature(&s, &p);
+    let hks = heat_kernel_signature(&s, &p);
+    assert_eq!((log.len(), log.dim), (mesh.vertices.len(), p.scales));
+    let mut first = Vec::new();
+    for x in 0..log.len() {
+        let k: Vec<f64> = log.row(x).iter().map(|v| v.exp()).collect();
+        let norm = k.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let normalized: Vec<f64> = k.iter().map(|v| v / norm).collect();
+        assert!(rel(&normalized, hks.row(x)) < 1e-9, "vertex {x}");
+        // Heat leaves every point as t grows: K_t(x, x) decreases in t.
+        assert!(log.row(x).windows(2).all(|w| w[1] < w[0]), "vertex {x}");
+        first.push(log.row(x)[0]);
+    }
+    // The magnitude eq. 4 removes varies over the shape (the blob's bumps
+    // keep more heat than its flanks).
+    let (lo, hi) = first
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(a, b), &v| (a.min(v), b.max(v)));
+    assert!(hi - lo > 0.05, "log K_t spread {lo} … {hi}");
+    // The area normalization makes it scale invariant.
+    let scaled = transformed(&mesh, rotation([0.0, 0.0, 1.0], 0.0), 40.0, [0.0; 3]);
+    let other = log_heat_kernel_signature(&spectrum(&scaled), &p);
+    for x in 0..log.len() {
+        let e = log
+            .row(x)
+            .iter()
+            .zip(other.row(x))
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(e < 1e-6, "vertex {x}: {e}");
+    }
+}
+
+#[test]
+fn hard_words_of_the_log_hks_survive_the_summary() {
+    // The default pipeline: log-HKS, hard assignment; re-encoding from the
+    // summary (each micro-cluster votes for one word) must stay close to
+    // the exact bag of eq. 6.
+    let mesh = blob();
+    let s = spectrum(&mesh);
+    let sig = SignatureParams::default();
+    let SignatureParams::LogHks(p) = sig.clone() else {
+        panic!("the default signature is the log-HKS, not {sig:?}");
+    };
+    let log = log_heat_kernel_signature(&s, &p);
+    let vocab = Vocabulary::train(
+        &log,
+        &s.mass,
+        sig.clone(),
+        &VocabularyParams {
+            words: 16,
+            ..VocabularyParams::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(vocab.sigma, 0.0, "hard by default");
+    let (bof, ssbof) = encode(&s, &log, &vocab, 1024.0).unwrap();
+    let summary = ShapeSummary::build(&s, &log, &sig, &SummaryParams::default()).unwrap();
+    let (bof2, ssbof2) = summary.encode(&vocab, 1024.0).unwrap();
+    let (e_bof, e_ss) = (rel(&bof2.0, &bof.0), rel(&ssbof2.packed, &ssbof.packed));
+    assert!(
+        e_bof < 0.1 && e_ss < 0.1,
+        "summary error BoF {e_bof}, SS-BoF {e_ss}"
+    );
 }

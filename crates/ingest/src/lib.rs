@@ -11,11 +11,13 @@
 
 pub mod library;
 pub mod pipeline;
+pub mod ranking;
 pub mod thumbnail;
 pub mod worker;
 
 pub use library::{Library, LibraryError, LibraryStats, Match, Method, QueryVectors, SearchResult};
 pub use pipeline::{check_size, process, reencode, PipelineParams, Processed};
+pub use ranking::{BagNormalization, RankingParams};
 pub use worker::{Listener, Worker, WorkerConfig};
 
 /// Why the pipeline could not make a record of a model.
@@ -64,5 +66,6 @@ pub fn error_code(e: &LibraryError) -> &'static str {
         LibraryError::Index(e) => e.code(),
         LibraryError::Pipeline(e) => e.code(),
         LibraryError::Training(_) => "training_failed",
+        LibraryError::SignatureMismatch { .. } => "signature_mismatch",
     }
 }

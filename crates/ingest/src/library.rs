@@ -21,6 +21,7 @@ use heatseek_store::{
 use serde::{Deserialize, Serialize};
 
 use crate::pipeline::{reencode, PipelineParams, Processed};
+use crate::ranking::{expand_query, normalize_bag, BagNormalization, RankingParams};
 use crate::PipelineError;
 
 /// How shapes are compared.
@@ -99,6 +100,14 @@ pub enum LibraryError {
     Pipeline(#[from] PipelineError),
     #[error("cannot train a vocabulary: {0}")]
     Training(String),
+    #[error(
+        "the store's current vocabulary was trained on the signature {store}, but the \
+         configuration asks for {config}: new shapes would be encoded under words of another \
+         signature. Set [pipeline.signature] to the store's (stores made before heatseek \
+         switched its default to the log-HKS need `[pipeline.signature.hks]`), or ingest into \
+         a new data directory"
+    )]
+    SignatureMismatch { store: String, config: String },
 }
 
 struct Entry {
@@ -115,6 +124,8 @@ struct Snapshot {
     shapes: HashMap<ShapeId, Entry>,
     /// Collection name → index tag (0 = no collection).
     collections: HashMap<String, u32>,
+    /// The map from stored bags to the vectors the BoF/SS-BoF indexes hold.
+    normalization: BagNormalization,
 }
 
 /// Libraries this large get the SS-BoF index's 8-bit codes (exact
@@ -134,11 +145,16 @@ impl Snapshot {
 
     fn insert_encoding(&mut self, id: ShapeId, tag: u32, e: &Encoding) -> Result<(), LibraryError> {
         if let (Some(bof), Some(ssbof)) = (&mut self.bof, &mut self.ssbof) {
-            bof.insert_tagged(id, tag, &e.bof)?;
-            ssbof.insert_tagged(id, tag, &e.ssbof)?;
+            bof.insert_tagged(id, tag, &normalize_bag(&e.bof, self.normalization))?;
+            ssbof.insert_tagged(id, tag, &normalize_bag(&e.ssbof, self.normalization))?;
         }
         Ok(())
     }
+}
+
+/// A signature with its parameters, for messages.
+fn signature_name(s: &heatseek_descriptor::SignatureParams) -> String {
+    format!("{s:?}")
 }
 
 fn encoding_indexes(words: usize, capacity: usize) -> Result<(Index, Index), LibraryError> {
@@ -169,6 +185,7 @@ pub struct Library {
     store: Arc<dyn Store>,
     params: PipelineParams,
     vocabulary_params: VocabularyParams,
+    ranking: RankingParams,
     state: RwLock<Snapshot>,
     writer: Mutex<()>,
     load_ms: f64,
@@ -186,6 +203,16 @@ impl Library {
         params: PipelineParams,
         vocabulary_params: VocabularyParams,
     ) -> Result<Library, LibraryError> {
+        Self::open_with(store, params, vocabulary_params, RankingParams::default())
+    }
+
+    /// [`Library::open`] with the search-time comparison `ranking`.
+    pub fn open_with(
+        store: Arc<dyn Store>,
+        params: PipelineParams,
+        vocabulary_params: VocabularyParams,
+        ranking: RankingParams,
+    ) -> Result<Library, LibraryError> {
         let start = Instant::now();
         let current = store.current_vocabulary()?;
         store.retain_encodings(current)?;
@@ -195,6 +222,14 @@ impl Library {
             })?)),
             None => None,
         };
+        if let Some(v) = &vocabulary {
+            if v.vocabulary.signature != params.signature {
+                return Err(LibraryError::SignatureMismatch {
+                    store: signature_name(&v.vocabulary.signature),
+                    config: signature_name(&params.signature),
+                });
+            }
+        }
         let count = store.shape_count()?;
         let mut snap = Snapshot {
             vocabulary: vocabulary.clone(),
@@ -203,6 +238,7 @@ impl Library {
             dna: Index::with_capacity(Metric::L2, params.shape_dna, count)?,
             shapes: HashMap::with_capacity(count),
             collections: HashMap::new(),
+            normalization: ranking.bag_normalization,
         };
         if let Some(v) = &vocabulary {
             let (bof, ssbof) = encoding_indexes(v.vocabulary.words(), count)?;
@@ -269,6 +305,7 @@ impl Library {
             store,
             params,
             vocabulary_params,
+            ranking,
             state: RwLock::new(snap),
             writer: Mutex::new(()),
             load_ms: start.elapsed().as_secs_f64() * 1e3,
@@ -281,6 +318,15 @@ impl Library {
 
     pub fn params(&self) -> &PipelineParams {
         &self.params
+    }
+
+    pub fn ranking(&self) -> &RankingParams {
+        &self.ranking
+    }
+
+    /// A stored bag as the indexes hold it.
+    fn ranked(&self, bag: &[f32]) -> Vec<f32> {
+        normalize_bag(bag, self.ranking.bag_normalization)
     }
 
     fn read(&self) -> std::sync::RwLockReadGuard<'_, Snapshot> {
@@ -325,7 +371,8 @@ impl Library {
         self.read().vocabulary.clone()
     }
 
-    /// The vector a method compares for a stored shape, as the index holds it.
+    /// The vector a method compares for a stored shape, as the index holds it
+    /// (for BoF and SS-BoF: the stored bag after `[ranking]`'s normalization).
     pub fn vector(&self, id: ShapeId, method: Method) -> Option<Vec<f32>> {
         let s = self.read();
         let index = match method {
@@ -368,7 +415,6 @@ impl Library {
         reencode_query: &dyn Fn(&Vocabulary, f64) -> Result<Encoding, LibraryError>,
     ) -> Result<SearchResult, LibraryError> {
         let s = self.read();
-        let version = s.vocabulary.as_ref().map(|v| v.version);
         let fresh;
         let encoding = if method.needs_vocabulary() {
             let Some(v) = &s.vocabulary else {
@@ -384,16 +430,34 @@ impl Library {
         } else {
             None
         };
-        let (index, vector) = match method {
-            Method::Shapedna => (&s.dna, query.shape_dna.as_slice()),
-            Method::Bof => (
-                s.bof.as_ref().expect("with vocabulary"),
-                &encoding.unwrap().bof[..],
-            ),
-            Method::Ssbof => (
-                s.ssbof.as_ref().expect("with vocabulary"),
-                &encoding.unwrap().ssbof[..],
-            ),
+        let vector = match method {
+            Method::Shapedna => query.shape_dna.clone(),
+            Method::Bof => self.ranked(&encoding.unwrap().bof),
+            Method::Ssbof => self.ranked(&encoding.unwrap().ssbof),
+        };
+        self.rank(&s, method, &vector, k, collection, exclude)
+    }
+
+    /// Ranks the library (snapshot `s`) by the distance to `vector`, a vector
+    /// as the method's index holds it; with `[ranking] query_expansion` > 0
+    /// (BoF, SS-BoF) the second pass ranks by the distance to the average of
+    /// `vector` and its nearest shapes' vectors (Total Recall's average query
+    /// expansion). `exclude` (the query itself, for similar-by-id) is never
+    /// returned nor averaged in.
+    fn rank(
+        &self,
+        s: &Snapshot,
+        method: Method,
+        vector: &[f32],
+        k: usize,
+        collection: Option<&str>,
+        exclude: Option<ShapeId>,
+    ) -> Result<SearchResult, LibraryError> {
+        let version = s.vocabulary.as_ref().map(|v| v.version);
+        let index = match method {
+            Method::Shapedna => &s.dna,
+            Method::Bof => s.bof.as_ref().expect("with vocabulary"),
+            Method::Ssbof => s.ssbof.as_ref().expect("with vocabulary"),
         };
         let filter = match collection {
             None => Filter::All,
@@ -407,6 +471,33 @@ impl Library {
                     })
                 }
             },
+        };
+        // At most a quarter of the library is averaged in: beyond that the
+        // expanded query drifts toward the library's mean (a library of 9
+        // shapes in classes of 3 gets 2 neighbours).
+        let expansion = if method.needs_vocabulary() {
+            self.ranking
+                .query_expansion
+                .min(index.len().saturating_sub(1) / 4)
+        } else {
+            0
+        };
+        let expanded;
+        let vector = if expansion > 0 && k > 0 {
+            let want = expansion
+                .saturating_add(exclude.is_some() as usize)
+                .min(index.len());
+            let first = index.search_with(vector, want, filter, &SearchParams::default())?;
+            let neighbours: Vec<&[f32]> = first
+                .iter()
+                .filter(|h| Some(h.id) != exclude)
+                .take(expansion)
+                .filter_map(|h| index.get(h.id))
+                .collect();
+            expanded = expand_query(vector, neighbours);
+            &expanded[..]
+        } else {
+            vector
         };
         let want = k
             .saturating_add(exclude.is_some() as usize)
@@ -445,28 +536,25 @@ impl Library {
         k: usize,
         collection: Option<&str>,
     ) -> Result<SearchResult, LibraryError> {
-        // Read the stored vectors and search under one read lock, so that a
+        // The stored vector and the scan under one read lock, so that a
         // vocabulary switch cannot come between them.
         let s = self.read();
         if !s.shapes.contains_key(&id) {
             return Err(LibraryError::ShapeNotFound(id));
         }
-        let version = s.vocabulary.as_ref().map(|v| v.version);
-        let get = |i: Option<&Index>| i.and_then(|i| i.get(id)).map(<[f32]>::to_vec);
-        let query = QueryVectors {
-            vocabulary: version,
-            encoding: match (get(s.bof.as_ref()), get(s.ssbof.as_ref())) {
-                (Some(bof), Some(ssbof)) => Some(Encoding { bof, ssbof }),
-                _ => None,
-            },
-            shape_dna: get(Some(&s.dna)).unwrap_or_default(),
+        let index = match method {
+            Method::Shapedna => Some(&s.dna),
+            Method::Bof => s.bof.as_ref(),
+            Method::Ssbof => s.ssbof.as_ref(),
         };
-        drop(s);
-        let store = self.store.clone();
-        self.search(&query, method, k, collection, Some(id), &|v, t| {
-            let summary = store.summary(id)?.ok_or(LibraryError::ShapeNotFound(id))?;
-            Ok(reencode(&summary, v, t)?)
-        })
+        let Some(index) = index else {
+            return Err(LibraryError::NoVocabulary(method.name()));
+        };
+        let vector = index
+            .get(id)
+            .ok_or(LibraryError::ShapeNotFound(id))?
+            .to_vec();
+        self.rank(&s, method, &vector, k, collection, Some(id))
     }
 
     /// Stores the result of an ingest task and adds it to the indexes. The
@@ -593,9 +681,10 @@ impl Library {
         let d = self.params.signature.dim();
         let mut pool = heatseek_descriptor::PointSet::new(d);
         let mut weights = Vec::new();
-        let mut shapes = 0u64;
+        let (mut shapes, mut other) = (0u64, 0u64);
         self.store.scan_summaries(&mut |_, summary| {
             if summary.signature != self.params.signature {
+                other += 1;
                 return Ok(());
             }
             let (points, w) = summary.training_points();
@@ -606,6 +695,13 @@ impl Library {
             shapes += 1;
             Ok(())
         })?;
+        if shapes == 0 && other > 0 {
+            return Err(LibraryError::Training(format!(
+                "none of the {other} stored shapes was described with the configured signature {} \
+                 (set [pipeline.signature] to the one they were ingested with)",
+                signature_name(&self.params.signature)
+            )));
+        }
         if shapes == 0 {
             return Err(LibraryError::Training(
                 "the library holds no shapes to train on".into(),
@@ -644,8 +740,8 @@ impl Library {
                 .map(|(id, s)| Ok((*id, reencode(s, &record.vocabulary, record.ssbof_time)?)))
                 .collect::<Result<_, PipelineError>>()?;
             for (id, e) in &encoded {
-                bof.insert(*id, &e.bof)?;
-                ssbof.insert(*id, &e.ssbof)?;
+                bof.insert(*id, &self.ranked(&e.bof))?;
+                ssbof.insert(*id, &self.ranked(&e.ssbof))?;
             }
             self.store.put_encodings(version, &encoded)?;
             chunk.clear();
@@ -694,8 +790,8 @@ impl Library {
         }
         self.store.put_encodings(version, &late)?;
         for (id, e) in &late {
-            bof.insert(*id, &e.bof)?;
-            ssbof.insert(*id, &e.ssbof)?;
+            bof.insert(*id, &self.ranked(&e.bof))?;
+            ssbof.insert(*id, &self.ranked(&e.ssbof))?;
         }
         let gone: Vec<ShapeId> = bof
             .ids()

@@ -11,7 +11,10 @@ use heatseek_descriptor::{
     Vocabulary,
 };
 use heatseek_mesh::{Format, Input, LoadOptions, MeshStats, RepairReport};
-use heatseek_spectral::{solve_eigen, EigenCount, EigenOptions, LaplaceBeltrami, LaplacianOptions};
+use heatseek_spectral::{
+    solve_eigen, BoundaryCondition, EigenCount, EigenOptions, LaplaceBeltrami, LaplacianOptions,
+    MassKind,
+};
 use heatseek_store::{Encoding, SpectrumInfo, Stage};
 use serde::{Deserialize, Serialize};
 
@@ -26,6 +29,8 @@ pub struct PipelineParams {
     pub eigenpairs: usize,
     /// Threads of one eigen solve.
     pub threads: usize,
+    /// How the Laplace–Beltrami operator is discretized.
+    pub laplacian: LaplacianParams,
     /// A0: every shape is rescaled to this total area so that the diffusion
     /// times mean the same on every shape (the heat kernel is not scale
     /// invariant; the paper's times assume shapes of about this area).
@@ -47,12 +52,71 @@ impl Default for PipelineParams {
         PipelineParams {
             eigenpairs: 200,
             threads: 2,
+            laplacian: LaplacianParams::default(),
             area: 2e4,
             signature: SignatureParams::default(),
-            ssbof_time: 1024.0,
+            // The paper's is 1024; 256 ranked best on the study's first half
+            // (README, retrieval quality).
+            ssbof_time: 256.0,
             shape_dna: 100,
             summary: SummaryParams::default(),
             thumbnail_size: 192,
+        }
+    }
+}
+
+/// `[pipeline.laplacian]`: the discretization of L and M (see
+/// `heatseek_spectral::LaplacianOptions`). The defaults are the reference's
+/// (lumped mass, Neumann boundary, the mesh's own triangulation).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LaplacianParams {
+    /// "lumped" (a third of each incident triangle) or "voronoi" (mixed
+    /// Voronoi areas, Meyer et al. 2003).
+    pub mass: MassParam,
+    /// "neumann" (natural) or "dirichlet" (zero on mesh boundaries).
+    pub boundary: BoundaryParam,
+    /// Build L and M on an intrinsic Delaunay triangulation of the mesh.
+    pub intrinsic_delaunay: bool,
+}
+
+impl Default for LaplacianParams {
+    fn default() -> Self {
+        LaplacianParams {
+            mass: MassParam::Lumped,
+            boundary: BoundaryParam::Neumann,
+            intrinsic_delaunay: false,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MassParam {
+    Lumped,
+    Voronoi,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BoundaryParam {
+    Neumann,
+    Dirichlet,
+}
+
+impl LaplacianParams {
+    pub fn options(&self) -> LaplacianOptions {
+        LaplacianOptions {
+            mass: match self.mass {
+                MassParam::Lumped => MassKind::Lumped,
+                MassParam::Voronoi => MassKind::Voronoi,
+            },
+            boundary: match self.boundary {
+                BoundaryParam::Neumann => BoundaryCondition::Neumann,
+                BoundaryParam::Dirichlet => BoundaryCondition::Dirichlet,
+            },
+            intrinsic_delaunay: self.intrinsic_delaunay,
+            ..LaplacianOptions::default()
         }
     }
 }
@@ -99,7 +163,7 @@ pub fn process(
     let lb = LaplaceBeltrami::assemble(
         &loaded.mesh.vertices,
         &loaded.mesh.faces,
-        &LaplacianOptions::default(),
+        &params.laplacian.options(),
     )?;
     stage(&mut stages, "laplacian", t);
     let t = Instant::now();

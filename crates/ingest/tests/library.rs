@@ -8,7 +8,11 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use heatseek_descriptor::VocabularyParams;
-use heatseek_ingest::{Library, LibraryError, Method, PipelineParams, Worker, WorkerConfig};
+use heatseek_ingest::ranking::normalize_bag;
+use heatseek_ingest::{
+    BagNormalization, Library, LibraryError, Method, PipelineParams, RankingParams, Worker,
+    WorkerConfig,
+};
 use heatseek_mesh::shapes::{bent, capsule, ellipsoid, rotation, torus, transformed};
 use heatseek_mesh::{write, LoadOptions, Mesh};
 use heatseek_store::{NewUpload, RetrainTask, SledStore, Store, StoreOptions, TaskStatus};
@@ -321,4 +325,124 @@ fn a_search_during_a_switch_sees_one_vocabulary_and_a_dead_retrain_changes_nothi
     let orphan = *versions.iter().max().unwrap();
     assert!(orphan > new.version);
     assert!(library.store().encoding(orphan, probe).unwrap().is_none());
+}
+
+fn l1(a: &[f32], b: &[f32]) -> f32 {
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).sum()
+}
+
+#[test]
+fn ranking_compares_normalized_bags_and_expands_the_query() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("db");
+    // Build and train once with the defaults, then reopen the same store
+    // under other `[ranking]` settings: the stored bags are the same, only
+    // the comparison changes.
+    let ids = {
+        let (library, worker) = open(&path);
+        let ids = ingest_all(&library, &worker);
+        retrain(&library, &worker);
+        worker.shutdown();
+        ids
+    };
+    let reopen = |ranking: RankingParams| {
+        let store: Arc<dyn Store> =
+            Arc::new(SledStore::open(&path, StoreOptions::default()).expect("store"));
+        Library::open_with(store, params(), vocabulary_params(), ranking).expect("library")
+    };
+    // A store trained on one signature is refused under another (its words
+    // would encode new shapes' signatures of another kind).
+    {
+        let store: Arc<dyn Store> =
+            Arc::new(SledStore::open(&path, StoreOptions::default()).expect("store"));
+        let other = PipelineParams {
+            signature: heatseek_descriptor::SignatureParams::Hks(Default::default()),
+            ..params()
+        };
+        match Library::open(store, other, vocabulary_params()) {
+            Err(e @ LibraryError::SignatureMismatch { .. }) => {
+                assert!(e.to_string().contains("[pipeline.signature"), "{e}")
+            }
+            Err(e) => panic!("{e}"),
+            Ok(_) => panic!("opened under another signature"),
+        }
+    }
+    let raw = reopen(RankingParams::paper());
+    let v = raw.vocabulary().unwrap().version;
+    let encodings: std::collections::HashMap<u64, heatseek_store::Encoding> = ids
+        .iter()
+        .map(|&id| (id, raw.store().encoding(v, id).unwrap().unwrap()))
+        .collect();
+    let stored = |id: u64| encodings[&id].clone();
+    // The paper: the index holds the raw bags, distances are plain L1.
+    let q = ids[0];
+    let top = raw.similar(q, Method::Ssbof, 8, None).unwrap();
+    for m in &top.matches {
+        let d = l1(&stored(q).ssbof, &stored(m.id).ssbof);
+        assert!(
+            (m.distance - d).abs() <= 1e-3 * d.max(1.0),
+            "{} vs {d}",
+            m.distance
+        );
+    }
+    drop(raw);
+
+    // Hellinger without expansion: √(f/‖f‖₁) in the index, L1 between them.
+    let hellinger = reopen(RankingParams {
+        bag_normalization: BagNormalization::Hellinger,
+        query_expansion: 0,
+    });
+    let root = |bag: &[f32]| normalize_bag(bag, BagNormalization::Hellinger);
+    for &id in &ids {
+        let b = hellinger.vector(id, Method::Bof).unwrap();
+        assert_eq!(b, root(&stored(id).bof));
+        let norm: f32 = b.iter().map(|x| x * x).sum();
+        assert!((norm - 1.0).abs() < 1e-4);
+    }
+    let plain = hellinger.similar(q, Method::Bof, 8, None).unwrap();
+    for m in &plain.matches {
+        let d = l1(&root(&stored(q).bof), &root(&stored(m.id).bof));
+        assert!((m.distance - d).abs() < 1e-4, "{} vs {d}", m.distance);
+    }
+    drop(hellinger);
+
+    // With expansion: the second pass ranks by the distance to the mean of
+    // the query and its 2 nearest others (never the query itself).
+    let expanded = reopen(RankingParams {
+        bag_normalization: BagNormalization::Hellinger,
+        query_expansion: 2,
+    });
+    let first: Vec<u64> = plain.matches.iter().take(2).map(|m| m.id).collect();
+    let mean: Vec<f32> = (0..root(&stored(q).bof).len())
+        .map(|i| {
+            (root(&stored(q).bof)[i]
+                + root(&stored(first[0]).bof)[i]
+                + root(&stored(first[1]).bof)[i])
+                / 3.0
+        })
+        .collect();
+    let second = expanded.similar(q, Method::Bof, 8, None).unwrap();
+    assert_eq!(second.matches.len(), 8);
+    assert!(second.matches.iter().all(|m| m.id != q));
+    for m in &second.matches {
+        let d = l1(&mean, &root(&stored(m.id).bof));
+        assert!((m.distance - d).abs() < 1e-4, "{} vs {d}", m.distance);
+    }
+    assert!(second
+        .matches
+        .windows(2)
+        .all(|w| w[0].distance <= w[1].distance));
+    // Shape DNA, the baseline, is never expanded.
+    let dna = expanded.similar(q, Method::Shapedna, 3, None).unwrap();
+    let qd = expanded.vector(q, Method::Shapedna).unwrap();
+    for m in &dna.matches {
+        let other = expanded.vector(m.id, Method::Shapedna).unwrap();
+        let d: f32 = qd
+            .iter()
+            .zip(&other)
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum::<f32>()
+            .sqrt();
+        assert!((m.distance - d).abs() <= 1e-3 * d.max(1.0));
+    }
 }

@@ -113,6 +113,8 @@ impl From<LibraryError> for ApiError {
             LibraryError::Pipeline(p) => p.into(),
             LibraryError::Index(i) => ApiError::bad_request(i.code(), i.to_string()),
             LibraryError::Training(m) => ApiError::new(StatusCode::CONFLICT, "training_failed", m),
+            // Only Library::open returns it, before the server listens.
+            LibraryError::SignatureMismatch { .. } => ApiError::internal(e.to_string()),
         }
     }
 }

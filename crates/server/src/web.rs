@@ -159,7 +159,8 @@ fn mesh_json(
 ) -> Result<Value, ApiError> {
     let loaded = heatseek_mesh::load(input, mesh)?;
     let times = match &params.signature {
-        heatseek_descriptor::SignatureParams::Hks(h) => h.times(),
+        heatseek_descriptor::SignatureParams::Hks(h)
+        | heatseek_descriptor::SignatureParams::LogHks(h) => h.times(),
         _ => heatseek_descriptor::HksParams::default().times(),
     };
     let t = match hks_t {
