@@ -12,7 +12,8 @@ shift 4
 heatseek=${HEATSEEK:-target/release/heatseek}
 for h in 1 2; do
   extra=()
-  # The first half retrains; the second uses the same vocabulary.
+  # The first half retrains on its own shapes; the second is ranked under
+  # that vocabulary, which has never seen it.
   [ "$h" = 1 ] && extra=(--retrain)
   env "$@" "$heatseek" eval "$bench" --out "$out/$name-h$h" --data "$store" --half "$h" "${extra[@]}" \
     > "$out/$name-h$h.log" 2>&1 || { echo "failed: $name half $h (see $out/$name-h$h.log)"; exit 1; }

@@ -16,8 +16,8 @@ json_out = sys.argv[2] if len(sys.argv) > 2 else None
 
 # What each configuration name means (scripts in the README's study).
 DESCRIBE = {
-    'paper': "the paper, literally: HKS (eq. 3-4) t = 1024·1.32^i, 6 scales; V = 48; soft σ = 2 × median centre distance (Sec. 3.3); raw bags, L1",
-    'hks-size': "HKS; σ = 2 × median cluster size (Sec. 4); raw bags (the previous default)",
+    'paper': "the paper, literally: HKS (eq. 3-4) t = 1024·1.32^i, 6 scales; V = 48; soft σ = 2 × median centre distance (Sec. 3.3); SS-BoF t = 1024; raw bags, L1",
+    'hks-size': "HKS; σ = 2 × median cluster size (Sec. 4); raw bags (heatseek's previous default)",
     'hks-hard': "HKS; hard quantization; raw bags",
     'hks-size-sf1': "HKS; σ = 1 × median cluster size",
     'hks-size-sf4': "HKS; σ = 4 × median cluster size",
@@ -28,8 +28,11 @@ DESCRIBE = {
     'hks-size-t4096': "HKS; σ cluster size; SS-BoF t = 4096",
     'hks-size-hellinger': "HKS; σ cluster size; Hellinger bags",
     'hks-size-hellinger-qe4': "HKS; σ cluster size; Hellinger bags; query expansion 4",
+    'hks-hard-hellinger-qe4': "HKS; hard; Hellinger bags; query expansion 4",
     'sihks-size': "SI-HKS (Bronstein-Kokkinos 2010); σ cluster size; raw bags",
+    'sihks-hard-hellinger-qe4': "SI-HKS; hard; Hellinger bags; query expansion 4",
     'wks-size': "WKS (Aubry et al. 2011); σ cluster size; raw bags",
+    'wks-hard-hellinger-qe4': "WKS; hard; Hellinger bags; query expansion 4",
     'log-size': "log-HKS; σ cluster size; raw bags",
     'log-center': "log-HKS; σ centre distance; raw bags",
     'log-hard': "log-HKS; hard quantization; raw bags",
@@ -37,14 +40,13 @@ DESCRIBE = {
     'log-hard-hellinger': "log-HKS; hard; Hellinger bags √(f/‖f‖₁)",
     'log-hard-hellinger-qe1': "log-HKS; hard; Hellinger; query expansion 1",
     'log-hard-hellinger-qe2': "log-HKS; hard; Hellinger; query expansion 2",
+    'log-hard-hellinger-qe4': "log-HKS; hard; Hellinger; query expansion 4",
     'log-hard-hellinger-qe8': "log-HKS; hard; Hellinger; query expansion 8",
     'log-hard-raw-qe4': "log-HKS; hard; raw bags; query expansion 4",
-    'log-hard-hellinger-qe4-v16': "default with V = 16",
-    'log-hard-hellinger-qe4-v96': "default with V = 96",
-    'log-hard-hellinger-qe4-v128': "default with V = 128",
-    'log-hard-hellinger-qe4-t256': "default with SS-BoF t = 256",
-    'log-hard-hellinger-qe4-t4096': "default with SS-BoF t = 4096",
-    'default': "heatseek's default: log-HKS; hard quantization; Hellinger bags; query expansion 4",
+    'log-dirichlet': "the default (SS-BoF t = 256) with a Dirichlet boundary",
+    'log-voronoi': "the default with the mixed Voronoi mass",
+    'log-idt': "the default on an intrinsic Delaunay triangulation",
+    'default': "heatseek's default: log-HKS; hard quantization; V = 48; SS-BoF t = 256; Hellinger bags; query expansion 4",
 }
 
 reports = {}
@@ -108,5 +110,34 @@ if 'default' in reports and 'paper' in reports:
         per_t[f'half{h}'] = rows
         checks[f'half{h}'] = {'beats_both_on_every_row': ok_all, 'all_eer_at_most_half_of_paper': half}
 
+# The selection grid (OUT/grid/NAME-sSEED-hH): SS-BoF "All" EER per
+# configuration, mean over vocabulary seeds, ordered by half 1 (the half
+# parameters are chosen on).
+grid = {}
+for f in sorted(glob.glob(f'{out}/grid/*-h[12]/report.json')):
+    name, h = f.split('/')[-2].rsplit('-h', 1)
+    cfg, seed = name.rsplit('-s', 1)
+    r = json.load(open(f))
+    a = row(r['methods']['ssbof'], 'All')
+    grid.setdefault(cfg, {}).setdefault(h, {})[seed] = a['eer']
+selection = []
+if grid:
+    print('\nSelection grid (SS-BoF "All" EER, mean over vocabulary seeds; chosen on half 1):\n')
+    print('| configuration | seeds | EER h1 (mean) | EER h1 per seed | EER h2 (mean) |')
+    print('|---|---|---|---|---|')
+    means = []
+    for cfg, hs in grid.items():
+        h1, h2 = hs.get('1', {}), hs.get('2', {})
+        if not h1:
+            continue
+        m1 = sum(h1.values()) / len(h1)
+        m2 = sum(h2.values()) / len(h2) if h2 else float('nan')
+        means.append((m1, cfg, h1, m2))
+    for m1, cfg, h1, m2 in sorted(means):
+        print(f"| {cfg} | {len(h1)} | {pct(m1)} | {' / '.join(pct(h1[k]) for k in sorted(h1))} | {pct(m2)} |")
+        selection.append({'configuration': cfg, 'seeds': sorted(h1), 'eer_half1_mean': m1,
+                          'eer_half1': h1, 'eer_half2_mean': m2})
+
 if json_out:
-    json.dump({'all_rows': table, 'per_transformation': per_t, 'acceptance': checks}, open(json_out, 'w'), indent=1)
+    json.dump({'all_rows': table, 'per_transformation': per_t, 'acceptance': checks,
+               'selection_grid': selection}, open(json_out, 'w'), indent=1)

@@ -14,9 +14,7 @@ use std::process::ExitCode;
 use std::sync::Arc;
 use std::time::Instant;
 
-use heatseek_descriptor::{
-    HksParams, PointSet, ShapeSummary, SigmaRule, SignatureParams, Vocabulary, VocabularyParams,
-};
+use heatseek_descriptor::{PointSet, ShapeSummary, SigmaRule, Vocabulary, VocabularyParams};
 use heatseek_ingest::{reencode, Library, Method};
 use heatseek_mesh::{MeshStats, RepairReport};
 use heatseek_spectral::rng::SplitMix64;
@@ -329,7 +327,7 @@ fn synthesize(
     config: &Config,
 ) -> anyhow::Result<()> {
     let store = SledStore::open(path, config.store.clone())?;
-    let sig = SignatureParams::Hks(HksParams::default());
+    let sig = config.pipeline.signature.clone();
     let d = sig.dim();
     let mut rng = SplitMix64::new(7);
     let v = store.next_vocabulary_version()?;

@@ -185,6 +185,38 @@ mod tests {
     }
 
     #[test]
+    fn the_papers_configuration_file_is_the_literal_pipeline() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/paper.toml");
+        let c = Config::load_with_env(Some(&path), []).unwrap();
+        assert_eq!(
+            c.pipeline.signature,
+            heatseek_descriptor::SignatureParams::Hks(Default::default())
+        );
+        assert_eq!(c.pipeline.ssbof_time, 1024.0);
+        assert_eq!(
+            c.vocabulary.sigma_rule,
+            heatseek_descriptor::SigmaRule::CenterDistance
+        );
+        assert_eq!(c.vocabulary.sigma_factor, 2.0);
+        assert_eq!(c.vocabulary.words, 48);
+        assert_eq!(c.ranking, RankingParams::paper());
+        // Everything else stays heatseek's default.
+        assert_eq!(c.pipeline.eigenpairs, PipelineParams::default().eigenpairs);
+    }
+
+    #[test]
+    fn the_si_hks_configuration_file_names_the_default_si_hks() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/si_hks.toml");
+        let c = Config::load_with_env(Some(&path), []).unwrap();
+        assert_eq!(
+            c.pipeline.signature,
+            heatseek_descriptor::SignatureParams::SiHks(Default::default())
+        );
+        assert_eq!(c.pipeline.ssbof_time, 1024.0);
+        assert_eq!(c.ranking, RankingParams::default());
+    }
+
+    #[test]
     fn a_file_overrides_single_keys_and_typos_are_errors() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("c.toml");

@@ -12,7 +12,7 @@
 //! Writes to `--out`: `report.md`, `report.json`, `roc_<method>.png` and
 //! `.svg`, `ranks.csv`.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::io::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -22,7 +22,7 @@ use anyhow::Context as _;
 use heatseek_eval::plot::{roc_chart, use_font, Curve};
 use heatseek_eval::protocol::{evaluate, markdown_table, read_labels, Label};
 use heatseek_ingest::Method;
-use heatseek_store::content_hash;
+use heatseek_store::{content_hash, RetrainTask};
 use serde_json::json;
 
 use crate::ingest::{open_library, StoreArgs};
@@ -48,7 +48,10 @@ pub struct Args {
     /// Models processed at once while ingesting (default: one per core).
     #[arg(long)]
     jobs: Option<usize>,
-    /// Train a new vocabulary after ingesting even if one exists.
+    /// Train a new vocabulary after ingesting even if one exists. With
+    /// --half, it learns its words from that half's shapes only (every
+    /// stored shape is re-encoded), so a vocabulary trained with --half 1
+    /// has never seen half 2.
     #[arg(long)]
     retrain: bool,
     /// TrueType font for the plots (default: DejaVu Sans or Liberation Sans
@@ -132,8 +135,10 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         jobs: args.jobs,
         server: None,
         key: None,
-        no_train: false,
-        retrain: args.retrain,
+        // A retrain on one half happens below, once the half's shapes are
+        // known; the ingest's own training would only be replaced.
+        no_train: args.retrain && args.half.is_some(),
+        retrain: args.retrain && args.half.is_none(),
         json: false,
     };
     let code = crate::ingest::run(&ingest)?;
@@ -170,6 +175,18 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         labels_of.entry(id).or_default().push(i);
     }
     anyhow::ensure!(!kept.is_empty(), "no labelled file is in the store");
+    if args.retrain && args.half.is_some() {
+        let only: HashSet<u64> = ids.iter().copied().collect();
+        let t = Instant::now();
+        let v = library.retrain_on(&RetrainTask::default(), Some(&only), &mut |_| {})?;
+        eprintln!(
+            "vocabulary {} trained on the {} shapes of this half in {:.1} s (all {} re-encoded)",
+            v.version,
+            only.len(),
+            t.elapsed().as_secs_f64(),
+            library.len()
+        );
+    }
 
     // 3. Rankings through the library, per method.
     let mut md = format!(
@@ -269,6 +286,8 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
             "shapes": kept.len(),
             "left_out": labels.len() - kept.len(),
             "vocabulary": library.vocabulary().map(|v| v.version),
+            "vocabulary_trained_on": library.vocabulary().map(|v| v.trained_on),
+            "distinct_shapes": labels_of.len(),
             "ingest_seconds": ingest_s,
             "methods": report,
         }))?,

@@ -138,9 +138,11 @@ fn make_benchmark_then_evaluate_it() {
     assert_eq!(csv.lines().count(), 1 + 3 * 27);
 
     // Halves: disjoint classes that together make the whole benchmark, the
-    // store reused (nothing ingested again).
+    // store reused (nothing ingested again). Half 1 retrains on its own
+    // shapes; half 2 is ranked under that vocabulary, which never saw it.
     let mut shapes = 0;
     let mut classes = Vec::new();
+    let mut vocabulary = Vec::new();
     for half in ["1", "2"] {
         let out_dir = dir.path().join(format!("half{half}"));
         let out = heatseek()
@@ -151,6 +153,7 @@ fn make_benchmark_then_evaluate_it() {
             .arg("--data")
             .arg(report.join("store"))
             .args(["--half", half, "--methods", "ssbof"])
+            .args(if half == "1" { &["--retrain"][..] } else { &[] })
             .output()
             .unwrap();
         assert!(
@@ -163,6 +166,11 @@ fn make_benchmark_then_evaluate_it() {
                 .unwrap();
         assert_eq!(json["half"], half.parse::<u64>().unwrap());
         shapes += json["shapes"].as_u64().unwrap();
+        vocabulary.push((
+            json["vocabulary"].as_u64().unwrap(),
+            json["vocabulary_trained_on"].as_u64().unwrap(),
+            json["distinct_shapes"].as_u64().unwrap(),
+        ));
         let csv = std::fs::read_to_string(out_dir.join("ranks.csv")).unwrap();
         let mut c: Vec<String> = csv
             .lines()
@@ -175,6 +183,15 @@ fn make_benchmark_then_evaluate_it() {
         classes.push(c);
     }
     assert_eq!(shapes, 28, "the halves partition the labelled files");
+    assert_eq!(
+        vocabulary[0].0, vocabulary[1].0,
+        "half 2 reuses half 1's words"
+    );
+    assert_eq!(
+        vocabulary[0].1, vocabulary[0].2,
+        "trained on half 1's shapes only: {vocabulary:?}"
+    );
+    assert!(vocabulary[1].2 > 0 && vocabulary[0].1 + vocabulary[1].2 <= 28);
     assert!(
         classes[0].iter().all(|c| !classes[1].contains(c)),
         "{classes:?}"

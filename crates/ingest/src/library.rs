@@ -658,6 +658,19 @@ impl Library {
         request: &RetrainTask,
         hook: &mut dyn FnMut(&str),
     ) -> Result<Arc<VocabularyRecord>, LibraryError> {
+        self.retrain_on(request, None, hook)
+    }
+
+    /// [`Library::retrain_with_hook`] with the words learned from the shapes
+    /// in `train_on` only (all shapes when `None`); every shape is still
+    /// re-encoded. The evaluation uses it to keep the reported half of a
+    /// benchmark out of the vocabulary.
+    pub fn retrain_on(
+        &self,
+        request: &RetrainTask,
+        train_on: Option<&HashSet<ShapeId>>,
+        hook: &mut dyn FnMut(&str),
+    ) -> Result<Arc<VocabularyRecord>, LibraryError> {
         let start = Instant::now();
         let mut params = self.vocabulary_params.clone();
         if let Some(w) = request.words {
@@ -682,7 +695,10 @@ impl Library {
         let mut pool = heatseek_descriptor::PointSet::new(d);
         let mut weights = Vec::new();
         let (mut shapes, mut other) = (0u64, 0u64);
-        self.store.scan_summaries(&mut |_, summary| {
+        self.store.scan_summaries(&mut |id, summary| {
+            if train_on.is_some_and(|only| !only.contains(&id)) {
+                return Ok(());
+            }
             if summary.signature != self.params.signature {
                 other += 1;
                 return Ok(());
