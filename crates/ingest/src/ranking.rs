@@ -40,8 +40,9 @@ pub struct RankingParams {
     pub bag_normalization: BagNormalization,
     /// Nearest shapes averaged into the query (0: no query expansion), at
     /// most a quarter of the library. Not applied to Shape DNA, the paper's
-    /// baseline. 4 rather than the first half's best 8 (9.8% against 9.5%
-    /// EER there): a class smaller than the expansion pulls strangers in.
+    /// baseline. 4 rather than the study's half-1 best of 8 (10.17% against
+    /// 10.03% EER, within the vocabulary-seed spread): a class smaller than
+    /// the expansion pulls strangers in.
     pub query_expansion: usize,
 }
 
