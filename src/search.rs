@@ -108,14 +108,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
                 "method": r.method.name(),
                 "vocabulary": r.vocabulary,
                 "took_ms": start.elapsed().as_secs_f64() * 1e3,
-                "query": {
-                    "format": processed.format.name(),
-                    "mesh": processed.stats,
-                    "repair": processed.repair,
-                    "repair_summary": processed.repair.summary(),
-                    "spectrum": processed.spectrum_info,
-                    "stages": processed.stages,
-                },
+                "query": heatseek_server::query_summary(&processed),
             })
         }
     };

@@ -124,8 +124,6 @@ struct Snapshot {
     shapes: HashMap<ShapeId, Entry>,
     /// Collection name → index tag (0 = no collection).
     collections: HashMap<String, u32>,
-    /// The map from stored bags to the vectors the BoF/SS-BoF indexes hold.
-    normalization: BagNormalization,
 }
 
 /// Libraries this large get the SS-BoF index's 8-bit codes (exact
@@ -143,12 +141,30 @@ impl Snapshot {
         }
     }
 
-    fn insert_encoding(&mut self, id: ShapeId, tag: u32, e: &Encoding) -> Result<(), LibraryError> {
+    /// Adds a stored encoding as the indexes hold it (`normalization`:
+    /// `[ranking] bag_normalization`).
+    fn insert_encoding(
+        &mut self,
+        id: ShapeId,
+        tag: u32,
+        e: &Encoding,
+        normalization: BagNormalization,
+    ) -> Result<(), LibraryError> {
         if let (Some(bof), Some(ssbof)) = (&mut self.bof, &mut self.ssbof) {
-            bof.insert_tagged(id, tag, &normalize_bag(&e.bof, self.normalization))?;
-            ssbof.insert_tagged(id, tag, &normalize_bag(&e.ssbof, self.normalization))?;
+            bof.insert_tagged(id, tag, &normalize_bag(&e.bof, normalization))?;
+            ssbof.insert_tagged(id, tag, &normalize_bag(&e.ssbof, normalization))?;
         }
         Ok(())
+    }
+
+    /// The index a method searches (`None`: a bag method before any
+    /// vocabulary).
+    fn index(&self, method: Method) -> Option<&Index> {
+        match method {
+            Method::Shapedna => Some(&self.dna),
+            Method::Bof => self.bof.as_ref(),
+            Method::Ssbof => self.ssbof.as_ref(),
+        }
     }
 }
 
@@ -238,7 +254,6 @@ impl Library {
             dna: Index::with_capacity(Metric::L2, params.shape_dna, count)?,
             shapes: HashMap::with_capacity(count),
             collections: HashMap::new(),
-            normalization: ranking.bag_normalization,
         };
         if let Some(v) = &vocabulary {
             let (bof, ssbof) = encoding_indexes(v.vocabulary.words(), count)?;
@@ -270,7 +285,7 @@ impl Library {
             let mut seen = HashSet::with_capacity(encoded.len());
             for (id, e) in encoded {
                 if let Some(tag) = snap.shapes.get(&id).map(|s| s.tag) {
-                    snap.insert_encoding(id, tag, &e)?;
+                    snap.insert_encoding(id, tag, &e, ranking.bag_normalization)?;
                     seen.insert(id);
                 }
             }
@@ -285,7 +300,7 @@ impl Library {
                 if let Some(summary) = store.summary(id)? {
                     let e = reencode(&summary, &v.vocabulary, v.ssbof_time)?;
                     let tag = snap.shapes[&id].tag;
-                    snap.insert_encoding(id, tag, &e)?;
+                    snap.insert_encoding(id, tag, &e, ranking.bag_normalization)?;
                     batch.push((id, e));
                 }
             }
@@ -374,13 +389,7 @@ impl Library {
     /// The vector a method compares for a stored shape, as the index holds it
     /// (for BoF and SS-BoF: the stored bag after `[ranking]`'s normalization).
     pub fn vector(&self, id: ShapeId, method: Method) -> Option<Vec<f32>> {
-        let s = self.read();
-        let index = match method {
-            Method::Shapedna => Some(&s.dna),
-            Method::Bof => s.bof.as_ref(),
-            Method::Ssbof => s.ssbof.as_ref(),
-        }?;
-        index.get(id).map(<[f32]>::to_vec)
+        self.read().index(method)?.get(id).map(<[f32]>::to_vec)
     }
 
     /// Stored ids in the index (in no particular order).
@@ -454,10 +463,8 @@ impl Library {
         exclude: Option<ShapeId>,
     ) -> Result<SearchResult, LibraryError> {
         let version = s.vocabulary.as_ref().map(|v| v.version);
-        let index = match method {
-            Method::Shapedna => &s.dna,
-            Method::Bof => s.bof.as_ref().expect("with vocabulary"),
-            Method::Ssbof => s.ssbof.as_ref().expect("with vocabulary"),
+        let Some(index) = s.index(method) else {
+            return Err(LibraryError::NoVocabulary(method.name()));
         };
         let filter = match collection {
             None => Filter::All,
@@ -542,12 +549,7 @@ impl Library {
         if !s.shapes.contains_key(&id) {
             return Err(LibraryError::ShapeNotFound(id));
         }
-        let index = match method {
-            Method::Shapedna => Some(&s.dna),
-            Method::Bof => s.bof.as_ref(),
-            Method::Ssbof => s.ssbof.as_ref(),
-        };
-        let Some(index) = index else {
+        let Some(index) = s.index(method) else {
             return Err(LibraryError::NoVocabulary(method.name()));
         };
         let vector = index
@@ -603,7 +605,7 @@ impl Library {
         let tag = s.tag_for(record.collection.as_deref());
         s.dna.insert_tagged(record.id, tag, &record.shape_dna)?;
         if let Some((_, e)) = &shape.encoding {
-            s.insert_encoding(record.id, tag, e)?;
+            s.insert_encoding(record.id, tag, e, self.ranking.bag_normalization)?;
         }
         s.shapes.insert(
             record.id,

@@ -56,6 +56,7 @@ pub use config::ServerConfig;
 pub use error::ApiError;
 pub use metrics::Metrics;
 pub use state::AppState;
+pub use views::query_summary;
 
 #[derive(utoipa::OpenApi)]
 #[openapi(

@@ -397,15 +397,7 @@ pub async fn search(
                 library.search(&vectors, method, k, collection.as_deref(), None, &|v, t| {
                     Ok(processed.encode(v, t)?)
                 })?;
-            let query = json!({
-                "format": processed.format.name(),
-                "mesh": processed.stats,
-                "repair": processed.repair,
-                "repair_summary": processed.repair.summary(),
-                "spectrum": processed.spectrum_info,
-                "stages": processed.stages,
-            });
-            Ok((result, query))
+            Ok((result, crate::views::query_summary(&processed)))
         })
         .await?;
     Ok(Json(SearchView::new(

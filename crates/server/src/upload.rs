@@ -67,6 +67,17 @@ fn format_of_content_type(ct: &str) -> Result<Option<Format>, ApiError> {
     }
 }
 
+/// A multipart error: the body limit (413) or a malformed body (400).
+fn multipart_error(e: axum::extract::multipart::MultipartError, limit: u64) -> ApiError {
+    if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
+        return too_large(limit);
+    }
+    ApiError::bad_request(
+        "malformed_multipart",
+        format!("malformed multipart body: {e}"),
+    )
+}
+
 fn too_large(limit: u64) -> ApiError {
     ApiError::new(
         StatusCode::PAYLOAD_TOO_LARGE,
@@ -108,15 +119,7 @@ pub async fn models(
             let field = match multipart.next_field().await {
                 Ok(Some(f)) => f,
                 Ok(None) => break,
-                Err(e) if e.status() == StatusCode::PAYLOAD_TOO_LARGE => {
-                    return Err(too_large(limit))
-                }
-                Err(e) => {
-                    return Err(ApiError::bad_request(
-                        "malformed_multipart",
-                        format!("malformed multipart body: {e}"),
-                    ))
-                }
+                Err(e) => return Err(multipart_error(e, limit)),
             };
             let file_name = field.file_name().map(String::from);
             let field_type = field.content_type().map(String::from);
@@ -132,18 +135,7 @@ pub async fn models(
                     None => None,
                 },
             };
-            let bytes = match field.bytes().await {
-                Ok(b) => b,
-                Err(e) if e.status() == StatusCode::PAYLOAD_TOO_LARGE => {
-                    return Err(too_large(limit))
-                }
-                Err(e) => {
-                    return Err(ApiError::bad_request(
-                        "malformed_multipart",
-                        format!("malformed multipart body: {e}"),
-                    ))
-                }
-            };
+            let bytes = field.bytes().await.map_err(|e| multipart_error(e, limit))?;
             out.push(Model {
                 bytes,
                 file_name: file_name.or_else(|| given_name.clone()),

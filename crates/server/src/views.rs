@@ -9,6 +9,19 @@ use serde::Serialize;
 use serde_json::Value;
 use utoipa::ToSchema;
 
+/// What a search learned about its query model (`query` of `POST /search`
+/// and of `heatseek search --json`).
+pub fn query_summary(processed: &heatseek_ingest::Processed) -> Value {
+    serde_json::json!({
+        "format": processed.format.name(),
+        "mesh": processed.stats,
+        "repair": processed.repair,
+        "repair_summary": processed.repair.summary(),
+        "spectrum": processed.spectrum_info,
+        "stages": processed.stages,
+    })
+}
+
 /// RFC 3339 time of epoch milliseconds.
 pub fn time(ms: u64) -> String {
     humantime::format_rfc3339_millis(UNIX_EPOCH + Duration::from_millis(ms)).to_string()
