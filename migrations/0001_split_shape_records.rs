@@ -18,8 +18,9 @@ use sled::transaction::{ConflictableTransactionError, TransactionError};
 use sled::Transactional;
 
 use crate::codec::{decode, encode, encoding_key};
-use crate::sled_store::{ENCODING_LAYOUT, SHAPE_LAYOUT, SUMMARY_LAYOUT};
-use crate::{Encoding, ShapeRecord, ShapeSummary, SpectrumInfo};
+use crate::schema::m0002_mesh_digests::{V2ShapeRecord, V2_SHAPE_LAYOUT};
+use crate::sled_store::{ENCODING_LAYOUT, SUMMARY_LAYOUT};
+use crate::{Encoding, ShapeSummary, SpectrumInfo};
 
 /// Layout byte of a schema-1 shape value.
 pub(crate) const V1_SHAPE_LAYOUT: u8 = 1;
@@ -53,13 +54,14 @@ pub(crate) fn run(db: &sled::Db) -> Result<(), String> {
     for item in shapes.iter() {
         let (key, value) = item.map_err(err)?;
         match value.first() {
-            Some(&SHAPE_LAYOUT) => continue,
+            // Schema 2's record layout; a later migration converts it on.
+            Some(&V2_SHAPE_LAYOUT) => continue,
             Some(&V1_SHAPE_LAYOUT) => {}
             other => return Err(format!("shape value with layout {other:?}")),
         }
         let old: V1ShapeRecord =
             decode(V1_SHAPE_LAYOUT, "schema-1 shape record", &value).map_err(|e| e.to_string())?;
-        let record = ShapeRecord {
+        let record = V2ShapeRecord {
             id: old.id,
             name: old.name,
             file_name: old.file_name,
@@ -74,7 +76,7 @@ pub(crate) fn run(db: &sled::Db) -> Result<(), String> {
             spectrum: old.spectrum,
             shape_dna: old.shape_dna,
         };
-        let record = encode(SHAPE_LAYOUT, &record).map_err(|e| e.to_string())?;
+        let record = encode(V2_SHAPE_LAYOUT, &record).map_err(|e| e.to_string())?;
         let summary = encode(SUMMARY_LAYOUT, &old.summary).map_err(|e| e.to_string())?;
         let encoding = match &old.encoding {
             Some((v, e)) => Some((
@@ -180,7 +182,10 @@ mod tests {
             let mut r = record(2);
             r.collection = None;
             shapes
-                .insert(2u64.to_be_bytes(), encode(SHAPE_LAYOUT, &r).unwrap())
+                .insert(
+                    2u64.to_be_bytes(),
+                    encode(V2_SHAPE_LAYOUT, &V2ShapeRecord::from(r)).unwrap(),
+                )
                 .unwrap();
             db.open_tree("summaries")
                 .unwrap()

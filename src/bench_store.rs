@@ -385,6 +385,7 @@ fn synthesize(
             upload_kept: false,
             created_ms: heatseek_store::now_ms(),
             collection: None,
+            digest: None,
             stats: MeshStats {
                 vertices: 50_000,
                 faces: 100_000,

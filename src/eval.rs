@@ -131,6 +131,9 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         collection: None,
         collection_from_folder: false,
         allow_duplicates: false,
+        // A benchmark's shapes are all kept, repeats included (they are
+        // its data); the repeats are reported.
+        on_duplicate: "keep".into(),
         batch: 32,
         jobs: args.jobs,
         server: None,

@@ -4,7 +4,10 @@
 //! vocabulary from the stored summaries and switches to it.
 //!
 //! With `--json`, one event per line on stdout: `enqueued` (the upload is on
-//! disk: acknowledged), `skipped`, `succeeded`, `failed`, `trained`, `done`.
+//! disk: acknowledged), `skipped` (bytes already stored), `duplicate` (a mesh
+//! already stored, skipped by `--on-duplicate skip`), `succeeded` (with
+//! `duplicate_of` when its mesh was already stored), `failed`, `trained`,
+//! `done`.
 
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};
@@ -69,9 +72,14 @@ pub struct Args {
     /// Put each shape in the collection named by its file's folder.
     #[arg(long, conflicts_with = "collection")]
     pub(crate) collection_from_folder: bool,
-    /// Ingest files whose content is already in the library again.
+    /// Ingest files whose bytes are already in the library again.
     #[arg(long)]
     pub(crate) allow_duplicates: bool,
+    /// What to do with a file whose mesh (after repair: the same vertices
+    /// and faces, in any order or format) is already stored: `keep` stores
+    /// it again and reports it, `skip` stores nothing and reports it.
+    #[arg(long, default_value = "keep", value_parser = ["keep", "skip"])]
+    pub(crate) on_duplicate: String,
     /// Uploads acknowledged per transaction.
     #[arg(long, default_value_t = 32)]
     pub(crate) batch: usize,
@@ -154,6 +162,9 @@ struct Counts {
     failed: usize,
     /// (name, code, message) of each failure.
     failures: Vec<(String, String, String)>,
+    /// (name, the shape it repeats, whether it was skipped) of each upload
+    /// whose mesh was already stored.
+    duplicates: Vec<(String, u64, bool)>,
 }
 
 fn emit(json: bool, value: serde_json::Value) {
@@ -195,7 +206,12 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         succeeded: 0,
         failed: 0,
         failures: Vec::new(),
+        duplicates: Vec::new(),
     }));
+    let on_duplicate: heatseek_store::DuplicatePolicy = args
+        .on_duplicate
+        .parse()
+        .map_err(|e: String| anyhow::anyhow!(e))?;
     let listener = {
         let (counts, bar, json) = (counts.clone(), progress.clone(), args.json);
         Arc::new(move |task: &Task| {
@@ -206,11 +222,23 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
             bar.inc(1);
             match task.status {
                 TaskStatus::Succeeded => {
+                    if let Some(of) = task.duplicate_of {
+                        c.duplicates.push((t.name.clone(), of, task.skipped()));
+                    }
+                    if task.skipped() {
+                        emit(
+                            json,
+                            json!({"event": "duplicate", "task": task.id, "name": t.name,
+                                   "duplicate_of": task.duplicate_of, "skipped": true}),
+                        );
+                        return;
+                    }
                     c.succeeded += 1;
                     emit(
                         json,
                         json!({"event": "succeeded", "task": task.id, "shape": t.shape,
-                               "name": t.name, "stages": task.stages}),
+                               "name": t.name, "stages": task.stages,
+                               "duplicate_of": task.duplicate_of}),
                     );
                 }
                 _ => {
@@ -334,6 +362,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
                 file_name: path.file_name().map(|n| n.to_string_lossy().into_owned()),
                 format: None,
                 collection,
+                on_duplicate,
             });
         }
         if uploads.is_empty() {
@@ -381,7 +410,10 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     emit(
         args.json,
         json!({"event": "done", "enqueued": enqueued, "succeeded": c.succeeded,
-               "failed": c.failed, "skipped": skipped, "shapes": library.len(),
+               "failed": c.failed, "skipped": skipped,
+               "duplicates": c.duplicates.len(),
+               "duplicates_skipped": c.duplicates.iter().filter(|d| d.2).count(),
+               "shapes": library.len(),
                "vocabulary": trained.or(library.vocabulary().map(|v| v.version)),
                "seconds": seconds}),
     );
@@ -401,6 +433,19 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         );
     }
     if !args.json {
+        if !c.duplicates.is_empty() {
+            let skipped = c.duplicates.iter().filter(|d| d.2).count();
+            println!(
+                "{} with a mesh already stored ({} kept, {} skipped; --on-duplicate):",
+                c.duplicates.len(),
+                c.duplicates.len() - skipped,
+                skipped
+            );
+            for (name, of, skipped) in &c.duplicates {
+                let what = if *skipped { "skipped" } else { "kept" };
+                println!("  duplicate ({what}): {name}: the same mesh as shape {of}");
+            }
+        }
         for (name, code, message) in &c.failures {
             println!("  failed: {name}: {code}: {message}");
         }

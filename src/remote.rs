@@ -140,10 +140,13 @@ pub fn ingest(
     let jobs = args.jobs.unwrap_or(2).max(1);
     let queue = Arc::new(Mutex::new(std::collections::VecDeque::from(files.to_vec())));
     let known = Arc::new(Mutex::new(known));
+    // (ingested, skipped as byte-identical, failures, duplicates of a
+    // stored mesh: name, shape, skipped).
     let report = Arc::new(Mutex::new((
         0usize,
         0usize,
         Vec::<(String, String, String)>::new(),
+        Vec::<(String, u64, bool)>::new(),
     )));
     let progress = if json_out {
         indicatif::ProgressBar::hidden()
@@ -161,6 +164,7 @@ pub fn ingest(
             );
             let collection = args.collection.clone();
             let from_folder = args.collection_from_folder;
+            let on_duplicate = args.on_duplicate.clone();
             std::thread::spawn(move || loop {
                 let next = queue.lock().unwrap_or_else(|e| e.into_inner()).pop_front();
                 let Some((root, path)) = next else { break };
@@ -210,13 +214,22 @@ pub fn ingest(
                 if let Some(c) = collection {
                     url.push_str(&format!("&collection={}", encode_query(&c)));
                 }
+                url.push_str(&format!("&on_duplicate={on_duplicate}"));
                 let answer = client.call_retrying("POST", &url, Some(&bytes), 20);
                 let mut r = report.lock().unwrap_or_else(|e| e.into_inner());
                 match answer {
                     Ok(a) if a.status < 300 && a.body["task"]["status"] != "failed" => {
-                        r.0 += 1;
+                        let task = &a.body["task"];
+                        let skipped = task["skipped"].as_bool().unwrap_or(false);
+                        if let Some(of) = task["duplicate_of"].as_u64() {
+                            r.3.push((name.clone(), of, skipped));
+                        }
+                        if !skipped {
+                            r.0 += 1;
+                        }
                         if json_out {
-                            println!("{}", json!({"event": "succeeded", "name": name, "shape": a.body["shape"], "task": a.body["task"]["id"]}));
+                            let event = if skipped { "duplicate" } else { "succeeded" };
+                            println!("{}", json!({"event": event, "name": name, "shape": a.body["shape"], "task": task["id"], "duplicate_of": task["duplicate_of"]}));
                         }
                     }
                     Ok(a) => {
@@ -244,7 +257,7 @@ pub fn ingest(
         let _ = h.join();
     }
     progress.finish_and_clear();
-    let (ok, skipped, failures) =
+    let (ok, skipped, failures, duplicates) =
         std::mem::take(&mut *report.lock().unwrap_or_else(|e| e.into_inner()));
     // Train at the end when there is no vocabulary, or when asked.
     if !args.no_train && ok + skipped > 0 {
@@ -270,6 +283,10 @@ pub fn ingest(
             failures.len(),
             ok as f64 / seconds.max(1e-9)
         );
+        for (name, of, skipped) in &duplicates {
+            let what = if *skipped { "skipped" } else { "kept" };
+            println!("  duplicate ({what}): {name}: the same mesh as shape {of}");
+        }
         for (n, c, m) in &failures {
             println!("  failed: {n}: {c}: {m}");
         }

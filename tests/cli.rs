@@ -215,3 +215,74 @@ fn bulk_ingest_search_offline_and_through_the_server() {
     assert_eq!(done["skipped"], 1);
     assert_eq!(get(&server.url("/health")).json()["shapes"], 24);
 }
+
+#[test]
+fn bulk_ingest_reports_the_same_mesh_in_other_bytes() {
+    let dir = tempfile::tempdir().unwrap();
+    let (first, second) = (dir.path().join("first"), dir.path().join("second"));
+    std::fs::create_dir_all(&first).unwrap();
+    std::fs::create_dir_all(&second).unwrap();
+    let t = transformed(
+        &torus(1.0, 0.3, 30, 12),
+        rotation([1.0, 1.0, 0.0], 0.5),
+        2.0,
+        [0.0; 3],
+    );
+    std::fs::write(first.join("torus.obj"), write::obj(&t)).unwrap();
+    std::fs::write(
+        first.join("torus-copy.ply"),
+        write::ply(&t, heatseek_mesh::write::PlyEncoding::Ascii, false),
+    )
+    .unwrap();
+    std::fs::write(second.join("torus-again.stl"), write::stl_binary(&t)).unwrap();
+    let data = dir.path().join("data");
+    // Kept by default, and the summary says which shape it repeats.
+    let out = heatseek()
+        .arg("ingest")
+        .arg(&first)
+        .arg("--data")
+        .arg(&data)
+        .args(["--jobs", "1", "--no-train"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("2 ingested"), "{text}");
+    // Files are taken in name order: the PLY is stored first.
+    assert!(
+        text.contains("duplicate (kept): torus.obj: the same mesh as shape 1"),
+        "{text}"
+    );
+    // Skipped on request: nothing stored, reported as such.
+    let out = heatseek()
+        .arg("ingest")
+        .arg(&second)
+        .arg("--data")
+        .arg(&data)
+        .args(["--json", "--no-train", "--on-duplicate", "skip"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let ev = events(&out.stdout);
+    let dup = ev
+        .iter()
+        .find(|e| e["event"] == "duplicate")
+        .expect("a duplicate event");
+    assert_eq!(dup["name"], "torus-again.stl");
+    assert!(dup["duplicate_of"].is_u64());
+    let done = ev.iter().find(|e| e["event"] == "done").unwrap();
+    assert_eq!(
+        (done["duplicates_skipped"].as_u64(), done["shapes"].as_u64()),
+        (Some(1), Some(2)),
+        "{done}"
+    );
+    assert_eq!(done["succeeded"], 0);
+}

@@ -552,7 +552,7 @@ fn bad_input_gets_its_status_and_json_error_and_loses_nothing() {
         let want = match case.code {
             "empty_input" => 400,
             "unknown_format" => 415,
-            "too_many_vertices" | "too_many_faces" => 413,
+            "too_many_vertices" | "too_many_faces" | "too_many_instances" => 413,
             _ => 422,
         };
         let a = call(
@@ -803,4 +803,65 @@ fn a_full_queue_answers_429_with_retry_after_and_stores_nothing() {
         .as_array()
         .unwrap()
         .is_empty());
+}
+
+#[test]
+fn the_same_mesh_uploaded_again_is_reported_and_skipped_on_request() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(&dir.path().join("data"), &[]);
+    let mesh = heatseek_mesh::shapes::torus(1.0, 0.35, 30, 12);
+    let post = |query: &str, body: &[u8], ct: &str| {
+        let a = call(
+            "POST",
+            &server.url(&format!("/shapes?wait=true&{query}")),
+            Some((body, ct)),
+            &[],
+        );
+        (a.status, a.json())
+    };
+    let (status, first) = post("name=t.obj", &write::obj(&mesh), "model/obj");
+    assert_eq!(status, 200, "{first}");
+    let original = first["shape"].as_u64().unwrap();
+    assert!(first["task"]["duplicate_of"].is_null());
+    // The same mesh as binary PLY: other bytes, same content. Kept by
+    // default, and the task names the shape it repeats.
+    let ply = write::ply(&mesh, write::PlyEncoding::BinaryLittleEndian, false);
+    let (status, kept) = post("name=t.ply", &ply, "model/ply");
+    assert_eq!(status, 200, "{kept}");
+    assert_eq!(kept["task"]["duplicate_of"], original);
+    assert_eq!(kept["task"]["skipped"], false);
+    assert!(kept["shape"].as_u64().is_some_and(|s| s != original));
+    // on_duplicate=skip: the task succeeds, stores nothing, says why.
+    let stl = write::stl_binary(&mesh);
+    let (status, skipped) = post("name=t.stl&on_duplicate=skip", &stl, "model/stl");
+    assert_eq!(status, 200, "{skipped}");
+    assert_eq!(skipped["task"]["status"], "succeeded");
+    assert_eq!(skipped["task"]["skipped"], true);
+    assert_eq!(skipped["task"]["duplicate_of"], original);
+    assert!(skipped["shape"].is_null() && skipped["task"]["shape"].is_null());
+    assert_eq!(get(&server.url("/shapes")).json()["total"], 2);
+    let task = get(&server.url(&format!("/tasks/{}", skipped["task"]["id"]))).json();
+    assert_eq!(task["skipped"], true);
+    // A policy that does not exist is refused before anything is stored.
+    let a = call(
+        "POST",
+        &server.url("/shapes?on_duplicate=merge"),
+        Some((&stl, "model/stl")),
+        &[],
+    );
+    assert_eq!(
+        (a.status, a.error_code().as_str()),
+        (400, "invalid_parameter")
+    );
+    assert_eq!(get(&server.url("/shapes")).json()["total"], 2);
+    // Another mesh is not a duplicate, skip or not.
+    let other = heatseek_mesh::shapes::torus(1.0, 0.3, 30, 12);
+    let (_, fresh) = post(
+        "name=o.obj&on_duplicate=skip",
+        &write::obj(&other),
+        "model/obj",
+    );
+    assert!(fresh["task"]["duplicate_of"].is_null());
+    assert_eq!(fresh["task"]["skipped"], false);
+    assert_eq!(get(&server.url("/shapes")).json()["total"], 3);
 }

@@ -15,8 +15,13 @@ pub mod ranking;
 pub mod thumbnail;
 pub mod worker;
 
-pub use library::{Library, LibraryError, LibraryStats, Match, Method, QueryVectors, SearchResult};
-pub use pipeline::{check_size, process, reencode, PipelineParams, Processed};
+pub use library::{
+    Committed, Library, LibraryError, LibraryStats, Match, Method, QueryVectors, SearchResult,
+    DUPLICATE_TOLERANCE,
+};
+pub use pipeline::{
+    check_size, load_model, process, process_loaded, reencode, Loaded, PipelineParams, Processed,
+};
 pub use ranking::{BagNormalization, RankingParams};
 pub use worker::{Listener, Worker, WorkerConfig};
 

@@ -14,9 +14,10 @@ use std::time::Instant;
 
 use heatseek_descriptor::{Vocabulary, VocabularyParams};
 use heatseek_index::{Filter, Index, Metric, SearchParams};
+use heatseek_mesh::{same_content, Input, LoadOptions, Mesh, MeshDigest};
 use heatseek_store::{
-    now_ms, Encoding, IngestedShape, RetrainTask, ShapeId, ShapeRecord, Store, Task, TaskKind,
-    VocabularyRecord, VocabularyVersion,
+    now_ms, DuplicatePolicy, Encoding, IngestedShape, RetrainTask, ShapeId, ShapeRecord, Store,
+    Task, TaskKind, VocabularyRecord, VocabularyVersion,
 };
 use serde::{Deserialize, Serialize};
 
@@ -197,8 +198,26 @@ pub struct LibraryStats {
     pub load_ms: f64,
 }
 
+/// Where two meshes count as the same content: every vertex within this
+/// fraction of the bounding-box diagonal of its counterpart (a million times
+/// single-precision rounding, a millionth of the size).
+pub const DUPLICATE_TOLERANCE: f64 = 1e-6;
+
+/// What [`Library::commit`] did with an ingest task's shape.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Committed {
+    /// Stored (`task.duplicate_of` says if it repeats a stored shape).
+    Stored(Box<ShapeRecord>),
+    /// Not stored: it repeats `duplicate_of`, and the task asked to skip.
+    Skipped { duplicate_of: ShapeId },
+}
+
 pub struct Library {
     store: Arc<dyn Store>,
+    /// Digest key (vertex and face counts, connectivity hash) → the shapes
+    /// with it: the candidates of a duplicate check. 40-odd bytes a shape;
+    /// the digests themselves stay in the store's records.
+    digests: Mutex<HashMap<[u64; 3], Vec<ShapeId>>>,
     params: PipelineParams,
     vocabulary_params: VocabularyParams,
     ranking: RankingParams,
@@ -261,7 +280,11 @@ impl Library {
             snap.ssbof = Some(ssbof);
         }
         let mut records = Vec::new();
+        let mut digests: HashMap<[u64; 3], Vec<ShapeId>> = HashMap::new();
         store.scan_shapes(&mut |r: ShapeRecord| {
+            if let Some(d) = &r.digest {
+                digests.entry(d.key()).or_default().push(r.id);
+            }
             records.push((r.id, r.name, r.collection, r.shape_dna));
             Ok(())
         })?;
@@ -317,6 +340,7 @@ impl Library {
         let shapes = snap.shapes.len();
         Ok(Library {
             count: std::sync::atomic::AtomicUsize::new(shapes),
+            digests: Mutex::new(digests),
             store,
             params,
             vocabulary_params,
@@ -559,14 +583,75 @@ impl Library {
         self.rank(&s, method, &vector, k, collection, Some(id))
     }
 
+    /// The stored shape whose mesh is the same content as `mesh` (digest
+    /// `digest`), if any: candidates by the digest's exact key and tolerant
+    /// measures, then decided vertex by vertex against the stored shape's
+    /// upload, loaded with `load` (a shape whose upload was not kept is
+    /// decided by its digest alone). The lowest such id.
+    pub fn duplicate_of(
+        &self,
+        mesh: &Mesh,
+        digest: &MeshDigest,
+        load: &LoadOptions,
+    ) -> Result<Option<ShapeId>, LibraryError> {
+        let mut candidates = self
+            .digests
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .get(&digest.key())
+            .cloned()
+            .unwrap_or_default();
+        candidates.sort_unstable();
+        for id in candidates {
+            let Some(record) = self.store.shape(id)? else {
+                continue;
+            };
+            if !record.digest.as_ref().is_some_and(|d| d.matches(digest)) {
+                continue;
+            }
+            let upload = if record.upload_kept {
+                self.store.upload(&record.content_hash)?
+            } else {
+                None
+            };
+            let Some(bytes) = upload else {
+                return Ok(Some(id));
+            };
+            let input = Input {
+                bytes: &bytes,
+                name: record.file_name.as_deref().or(Some(record.name.as_str())),
+                format: record.format.parse().ok(),
+                folder: None,
+            };
+            if let Ok(stored) = heatseek_mesh::load(&input, load) {
+                if same_content(mesh, &stored.mesh, DUPLICATE_TOLERANCE) {
+                    return Ok(Some(id));
+                }
+            }
+        }
+        Ok(None)
+    }
+
     /// Stores the result of an ingest task and adds it to the indexes. The
     /// encoding is made (exactly, from `processed`) under the vocabulary
     /// current at commit time, so a switch during processing cannot leave
     /// the shape under an old version.
-    pub fn commit(&self, task: &Task, processed: &Processed) -> Result<ShapeRecord, LibraryError> {
+    ///
+    /// Under the writer lock the mesh is checked against the stored shapes
+    /// ([`Library::duplicate_of`], with the load options `load`), so that
+    /// two uploads of one mesh processed at once are told apart too: the
+    /// task records the shape it repeats, and with
+    /// [`DuplicatePolicy::Skip`] it finishes without storing a shape.
+    pub fn commit(
+        &self,
+        task: &mut Task,
+        processed: &Processed,
+        load: &LoadOptions,
+    ) -> Result<Committed, LibraryError> {
         let TaskKind::Ingest(ingest) = &task.kind else {
             return Err(LibraryError::Training("not an ingest task".into()));
         };
+        let ingest = ingest.clone();
         let record = ShapeRecord {
             id: ingest.shape,
             name: ingest.name.clone(),
@@ -581,6 +666,7 @@ impl Library {
             repair: processed.repair.clone(),
             spectrum: processed.spectrum_info.clone(),
             shape_dna: processed.shape_dna.clone(),
+            digest: Some(processed.digest.clone()),
         };
         // Encode outside the writer lock (it costs as much as the signature),
         // then again under it only if a switch came in between.
@@ -589,6 +675,11 @@ impl Library {
         };
         let early = self.vocabulary().map(|v| encode(&v)).transpose()?;
         let _w = self.lock_writer();
+        task.duplicate_of = self.duplicate_of(&processed.mesh, &processed.digest, load)?;
+        if let (Some(of), DuplicatePolicy::Skip) = (task.duplicate_of, ingest.on_duplicate) {
+            self.store.finish_ingest(task, None)?;
+            return Ok(Committed::Skipped { duplicate_of: of });
+        }
         let encoding = match (self.vocabulary(), early) {
             (None, _) => None,
             (Some(v), Some(e)) if e.0 == v.version => Some(e),
@@ -601,6 +692,12 @@ impl Library {
             thumbnail: processed.thumbnail.clone(),
         };
         self.store.finish_ingest(task, Some(&shape))?;
+        self.digests
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .entry(processed.digest.key())
+            .or_default()
+            .push(record.id);
         let mut s = self.write();
         let tag = s.tag_for(record.collection.as_deref());
         s.dna.insert_tagged(record.id, tag, &record.shape_dna)?;
@@ -616,13 +713,22 @@ impl Library {
         );
         self.count
             .store(s.shapes.len(), std::sync::atomic::Ordering::SeqCst);
-        Ok(record)
+        Ok(Committed::Stored(Box::new(record)))
     }
 
     /// Removes a shape from the store and the indexes.
     pub fn delete(&self, id: ShapeId) -> Result<Option<ShapeRecord>, LibraryError> {
         let _w = self.lock_writer();
         let removed = self.store.delete_shape(id)?;
+        if let Some(d) = removed.as_ref().and_then(|r| r.digest.as_ref()) {
+            let mut digests = self.digests.lock().unwrap_or_else(|e| e.into_inner());
+            if let Some(ids) = digests.get_mut(&d.key()) {
+                ids.retain(|&i| i != id);
+                if ids.is_empty() {
+                    digests.remove(&d.key());
+                }
+            }
+        }
         let mut s = self.write();
         s.shapes.remove(&id);
         self.count

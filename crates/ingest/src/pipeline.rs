@@ -10,7 +10,9 @@ use heatseek_descriptor::{
     encode, shape_dna, signature, PointSet, ShapeSummary, SignatureParams, Spectrum, SummaryParams,
     Vocabulary,
 };
-use heatseek_mesh::{Format, Input, LoadOptions, MeshStats, RepairReport};
+use heatseek_mesh::{
+    Format, Input, LoadOptions, LoadedMesh, Mesh, MeshDigest, MeshStats, RepairReport,
+};
 use heatseek_spectral::{
     solve_eigen, BoundaryCondition, EigenCount, EigenOptions, LaplaceBeltrami, LaplacianOptions,
     MassKind,
@@ -125,6 +127,10 @@ impl LaplacianParams {
 #[derive(Debug, Clone)]
 pub struct Processed {
     pub format: Format,
+    /// The clean mesh the spectrum was computed on.
+    pub mesh: Mesh,
+    /// Its content fingerprint (duplicate detection).
+    pub digest: MeshDigest,
     pub stats: MeshStats,
     pub repair: RepairReport,
     pub spectrum_info: SpectrumInfo,
@@ -146,17 +152,45 @@ fn stage(stages: &mut Vec<Stage>, name: &str, start: Instant) {
     });
 }
 
+/// The first stage of the pipeline: a model loaded, repaired and
+/// fingerprinted, before anything costly (a duplicate can stop here).
+#[derive(Debug, Clone)]
+pub struct Loaded {
+    pub loaded: LoadedMesh,
+    pub digest: MeshDigest,
+    pub stages: Vec<Stage>,
+}
+
+/// Loads one model (parse, repair, digest).
+pub fn load_model(input: &Input<'_>, mesh: &LoadOptions) -> Result<Loaded, PipelineError> {
+    let mut stages = Vec::new();
+    let t = Instant::now();
+    let loaded = heatseek_mesh::load(input, mesh)?;
+    let digest = MeshDigest::of(&loaded.mesh);
+    stage(&mut stages, "load", t);
+    Ok(Loaded {
+        loaded,
+        digest,
+        stages,
+    })
+}
+
 /// Runs the pipeline on one model.
 pub fn process(
     input: &Input<'_>,
     mesh: &LoadOptions,
     params: &PipelineParams,
 ) -> Result<Processed, PipelineError> {
-    let mut stages = Vec::new();
-    let t = Instant::now();
-    let loaded = heatseek_mesh::load(input, mesh)?;
-    stage(&mut stages, "load", t);
+    process_loaded(load_model(input, mesh)?, params)
+}
 
+/// Runs the rest of the pipeline on a loaded model.
+pub fn process_loaded(model: Loaded, params: &PipelineParams) -> Result<Processed, PipelineError> {
+    let Loaded {
+        loaded,
+        digest,
+        mut stages,
+    } = model;
     let need = check_size(&loaded, params)?;
     let n = loaded.mesh.vertices.len();
     let t = Instant::now();
@@ -205,6 +239,8 @@ pub fn process(
     stage(&mut stages, "summary", t);
     Ok(Processed {
         format: loaded.format,
+        mesh: loaded.mesh,
+        digest,
         stats: loaded.stats,
         repair: loaded.report,
         spectrum_info: SpectrumInfo {

@@ -13,11 +13,24 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use heatseek_mesh::{Format, Input, LoadOptions};
-use heatseek_store::{now_ms, RetrainTask, Stage, Task, TaskError, TaskId, TaskKind, TaskStatus};
+use heatseek_store::{
+    now_ms, DuplicatePolicy, RetrainTask, Stage, Task, TaskError, TaskId, TaskKind, TaskStatus,
+};
 use serde::{Deserialize, Serialize};
 
-use crate::library::{Library, LibraryError};
-use crate::pipeline::process;
+use crate::library::{Committed, Library, LibraryError};
+use crate::pipeline::{load_model, process_loaded, Processed};
+
+/// How far an ingest task got before its commit.
+enum Outcome {
+    Processed(Box<Processed>),
+    /// Loaded, found to repeat a stored shape, and asked to skip: stopped
+    /// before the eigen solve.
+    Duplicate {
+        of: u64,
+        stages: Vec<Stage>,
+    },
+}
 
 /// Settings of the worker (`[worker]` in the configuration).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -270,7 +283,24 @@ impl Inner {
                             format,
                             folder: None,
                         };
-                        Ok(process(&input, &self.mesh, self.library.params())?)
+                        let model = load_model(&input, &self.mesh)?;
+                        if ingest.on_duplicate == DuplicatePolicy::Skip {
+                            let of = self.library.duplicate_of(
+                                &model.loaded.mesh,
+                                &model.digest,
+                                &self.mesh,
+                            )?;
+                            if let Some(of) = of {
+                                return Ok(Outcome::Duplicate {
+                                    of,
+                                    stages: model.stages,
+                                });
+                            }
+                        }
+                        Ok(Outcome::Processed(Box::new(process_loaded(
+                            model,
+                            self.library.params(),
+                        )?)))
                     }));
                 let processed = match result {
                     Ok(r) => r,
@@ -279,7 +309,16 @@ impl Inner {
                     )),
                 };
                 match processed {
-                    Ok(p) => {
+                    Ok(Outcome::Duplicate { of, stages }) => {
+                        task.stages = stages;
+                        task.status = TaskStatus::Succeeded;
+                        task.finished_ms = Some(now_ms());
+                        task.duplicate_of = Some(of);
+                        store.finish_ingest(&task, None)?;
+                        tracing::info!(task = task.id, name = %ingest.name, duplicate_of = of,
+                            "skipped: the same mesh as a stored shape");
+                    }
+                    Ok(Outcome::Processed(p)) => {
                         task.stages = p.stages.clone();
                         task.status = TaskStatus::Succeeded;
                         task.finished_ms = Some(now_ms());
@@ -287,18 +326,27 @@ impl Inner {
                         // commit (encoding under the current vocabulary and
                         // the acknowledged write) is timed in the log line.
                         let t = Instant::now();
-                        self.library.commit(&task, &p)?;
+                        let committed = self.library.commit(&mut task, &p, &self.mesh)?;
                         let commit_ms = t.elapsed().as_secs_f64() * 1e3;
-                        tracing::info!(
-                            task = task.id,
-                            shape = ingest.shape,
-                            name = %ingest.name,
-                            vertices = p.stats.vertices,
-                            stages = %stage_line(&task.stages),
-                            commit_ms = format!("{commit_ms:.1}"),
-                            total_ms = format!("{:.1}", start.elapsed().as_secs_f64() * 1e3),
-                            "ingested"
-                        );
+                        match committed {
+                            Committed::Skipped { duplicate_of } => tracing::info!(
+                                task = task.id,
+                                name = %ingest.name,
+                                duplicate_of,
+                                "skipped: the same mesh as a stored shape"
+                            ),
+                            Committed::Stored(_) => tracing::info!(
+                                task = task.id,
+                                shape = ingest.shape,
+                                name = %ingest.name,
+                                vertices = p.stats.vertices,
+                                duplicate_of = task.duplicate_of,
+                                stages = %stage_line(&task.stages),
+                                commit_ms = format!("{commit_ms:.1}"),
+                                total_ms = format!("{:.1}", start.elapsed().as_secs_f64() * 1e3),
+                                "ingested"
+                            ),
+                        }
                         self.maybe_auto_train(&store)?;
                     }
                     Err(e) => {

@@ -15,7 +15,9 @@ use heatseek_ingest::{
 };
 use heatseek_mesh::shapes::{bent, capsule, ellipsoid, rotation, torus, transformed};
 use heatseek_mesh::{write, LoadOptions, Mesh};
-use heatseek_store::{NewUpload, RetrainTask, SledStore, Store, StoreOptions, TaskStatus};
+use heatseek_store::{
+    DuplicatePolicy, NewUpload, RetrainTask, SledStore, Store, StoreOptions, TaskStatus,
+};
 
 fn params() -> PipelineParams {
     PipelineParams {
@@ -71,6 +73,7 @@ fn upload(name: &str, bytes: Vec<u8>, file: &str) -> NewUpload {
         file_name: Some(file.into()),
         format: None,
         collection: Some(name.split('-').next().unwrap().to_string()),
+        on_duplicate: DuplicatePolicy::Keep,
     }
 }
 
@@ -445,4 +448,137 @@ fn ranking_compares_normalized_bags_and_expands_the_query() {
             .sqrt();
         assert!((m.distance - d).abs() <= 1e-3 * d.max(1.0));
     }
+}
+
+/// Runs uploads through the worker; returns their finished tasks.
+fn run(library: &Library, worker: &Worker, uploads: Vec<NewUpload>) -> Vec<heatseek_store::Task> {
+    let tasks = library.store().enqueue_ingest(uploads).unwrap();
+    worker.submit(&tasks.iter().map(|t| t.id).collect::<Vec<_>>());
+    worker.wait_idle();
+    tasks
+        .iter()
+        .map(|t| {
+            let t = library.store().task(t.id).unwrap().unwrap();
+            assert_eq!(t.status, TaskStatus::Succeeded, "{:?}", t.error);
+            t
+        })
+        .collect()
+}
+
+#[test]
+fn the_same_mesh_in_other_bytes_is_reported_kept_or_skipped() {
+    let dir = tempfile::tempdir().unwrap();
+    let (library, worker) = open(dir.path());
+    let mesh = transformed(
+        &torus(1.0, 0.35, 40, 16),
+        rotation([1.0, 2.0, 0.5], 0.3),
+        1.5,
+        [0.5, 0.0, 2.0],
+    );
+    let first = run(
+        &library,
+        &worker,
+        vec![upload("torus-obj", write::obj(&mesh), "t.obj")],
+    );
+    let original = first[0].shape().unwrap();
+    assert_eq!(first[0].duplicate_of, None);
+    // The same mesh as PLY (float: other bits), as STL (every corner its
+    // own vertex, welded back, in another order), and with its faces
+    // listed backwards: kept by default, each naming the original.
+    let mut reordered = mesh.clone();
+    reordered.faces.reverse();
+    let kept = run(
+        &library,
+        &worker,
+        vec![
+            upload(
+                "torus-ply",
+                write::ply(&mesh, write::PlyEncoding::BinaryLittleEndian, false),
+                "t.ply",
+            ),
+            upload("torus-stl", write::stl_binary(&mesh), "t.stl"),
+            upload("torus-off", write::off(&reordered), "t.off"),
+        ],
+    );
+    for t in &kept {
+        assert_eq!(t.duplicate_of, Some(original), "{:?}", t.kind);
+        assert!(!t.skipped());
+        assert!(library.contains(t.shape().unwrap()));
+    }
+    assert_eq!(library.len(), 4);
+    // Skipped on request: nothing stored, the task says which shape it
+    // repeats; it stops before the eigen solve (only a load stage).
+    let mut skip = upload("torus-again", write::obj(&mesh), "again.obj");
+    skip.on_duplicate = DuplicatePolicy::Skip;
+    let skipped = run(&library, &worker, vec![skip]);
+    assert!(skipped[0].skipped());
+    assert_eq!(skipped[0].duplicate_of, Some(original));
+    assert_eq!(skipped[0].shape(), None);
+    assert_eq!(
+        skipped[0]
+            .stages
+            .iter()
+            .map(|s| s.name.as_str())
+            .collect::<Vec<_>>(),
+        ["load"]
+    );
+    assert_eq!(library.len(), 4);
+    // Two copies in one batch, both skipping: the first stored, the second
+    // found by the check under the writer lock.
+    let other = transformed(
+        &capsule(0.35, 2.4, 2),
+        rotation([0.0, 1.0, 0.0], 0.2),
+        1.0,
+        [3.0, 0.0, 0.0],
+    );
+    let twins: Vec<NewUpload> = ["a", "b"]
+        .iter()
+        .map(|n| {
+            let mut u = upload(&format!("capsule-{n}"), write::obj(&other), "c.obj");
+            u.on_duplicate = DuplicatePolicy::Skip;
+            u
+        })
+        .collect();
+    let twins = run(&library, &worker, twins);
+    let stored: Vec<_> = twins.iter().filter(|t| !t.skipped()).collect();
+    assert_eq!(stored.len(), 1, "{twins:?}");
+    let twin = twins.iter().find(|t| t.skipped()).unwrap();
+    assert_eq!(twin.duplicate_of, stored[0].shape());
+    // Not the same content: a vertex moved by 1e-4 of the size, or the
+    // whole mesh moved.
+    let mut nudged = mesh.clone();
+    nudged.vertices[7][2] += 4e-4;
+    let moved = transformed(&mesh, rotation([0.0, 0.0, 1.0], 0.0), 1.0, [0.01, 0.0, 0.0]);
+    let others = run(
+        &library,
+        &worker,
+        vec![
+            upload("torus-nudged", write::obj(&nudged), "n.obj"),
+            upload("torus-moved", write::obj(&moved), "m.obj"),
+        ],
+    );
+    for t in &others {
+        assert_eq!(t.duplicate_of, None, "{:?}", t.kind);
+    }
+    // Deleting every copy forgets the mesh; reopening keeps what is left.
+    for t in first.iter().chain(&kept) {
+        library.delete(t.shape().unwrap()).unwrap();
+    }
+    let again = run(
+        &library,
+        &worker,
+        vec![upload("torus-new", write::obj(&mesh), "t.obj")],
+    );
+    assert_eq!(again[0].duplicate_of, None);
+    drop(worker);
+    drop(library);
+    let (library, worker) = open(dir.path());
+    let mut last = upload("torus-last", write::off(&mesh), "t.off");
+    last.on_duplicate = DuplicatePolicy::Skip;
+    let last = run(&library, &worker, vec![last]);
+    assert_eq!(
+        last[0].duplicate_of,
+        again[0].shape(),
+        "digests reloaded at open"
+    );
 }

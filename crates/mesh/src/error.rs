@@ -6,13 +6,33 @@ use std::fmt;
 use crate::Format;
 
 /// Where in the input parsing stopped.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Location {
     /// 1-based line of a text format.
     Line(usize),
     /// 0-based byte offset of a binary format.
     Byte(u64),
+    /// A place in a glTF document: the JSON path of the offending value
+    /// (`meshes[0].primitives[1].indices`, empty for the document itself),
+    /// and the 1-based line and column of the JSON text where the JSON
+    /// parser stopped, when it did (GLB: of the JSON chunk).
+    Json {
+        path: String,
+        line: Option<usize>,
+        column: Option<usize>,
+    },
+}
+
+impl Location {
+    /// A JSON path without a text position.
+    pub fn json(path: impl Into<String>) -> Location {
+        Location::Json {
+            path: path.into(),
+            line: None,
+            column: None,
+        }
+    }
 }
 
 impl fmt::Display for Location {
@@ -20,6 +40,18 @@ impl fmt::Display for Location {
         match self {
             Location::Line(l) => write!(f, "line {l}"),
             Location::Byte(b) => write!(f, "byte {b}"),
+            Location::Json { path, line, column } => {
+                let path = if path.is_empty() || path == "." {
+                    "the document"
+                } else {
+                    path.as_str()
+                };
+                match (line, column) {
+                    (Some(l), Some(c)) => write!(f, "{path}, line {l} column {c}"),
+                    (Some(l), None) => write!(f, "{path}, line {l}"),
+                    _ => f.write_str(path),
+                }
+            }
         }
     }
 }
@@ -63,8 +95,13 @@ pub enum MeshError {
     TooManyFaces { count: u64, limit: usize },
     #[error("glTF buffer {uri:?} is an external reference: {reason}")]
     ExternalReference { uri: String, reason: String },
-    #[error("glTF node hierarchy is deeper than {limit} levels or has a cycle")]
+    #[error("the glTF node hierarchy is deeper than {limit} levels")]
     NestingTooDeep { limit: usize },
+    #[error(
+        "the glTF scene places more than {limit} node instances (nodes shared by several \
+         parents, or GPU instances, multiply)"
+    )]
+    TooManyInstances { limit: usize },
     #[error("cannot read {path}: {message}")]
     Io { path: String, message: String },
 }
@@ -86,6 +123,7 @@ impl MeshError {
             MeshError::TooManyFaces { .. } => "too_many_faces",
             MeshError::ExternalReference { .. } => "external_reference",
             MeshError::NestingTooDeep { .. } => "nesting_too_deep",
+            MeshError::TooManyInstances { .. } => "too_many_instances",
             MeshError::Io { .. } => "io_error",
         }
     }

@@ -153,7 +153,8 @@ pub fn sniff(bytes: &[u8]) -> Option<Format> {
     let off_headers: [&[u8]; 7] = [
         b"OFF", b"COFF", b"NOFF", b"CNOFF", b"STOFF", b"STCOFF", b"4OFF",
     ];
-    if off_headers.contains(&first_word.as_slice()) {
+    let (head, _) = crate::formats::off::split_glued_header(&first_word);
+    if off_headers.contains(&head) {
         return Some(Format::Off);
     }
     // OBJ has no magic: look for its statements on the first lines that are
@@ -222,6 +223,10 @@ mod tests {
             Format::Gltf
         );
         assert_eq!(detect_format(None, None, b"COFF\n").unwrap(), Format::Off);
+        assert_eq!(
+            detect_format(None, None, b"OFF3514 3546 0\n").unwrap(),
+            Format::Off
+        );
         assert_eq!(
             detect_format(None, None, b"solid x\n").unwrap(),
             Format::Stl

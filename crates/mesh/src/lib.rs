@@ -26,6 +26,7 @@
 //! assert!((loaded.stats.area - 0.5).abs() < 1e-12);
 //! ```
 
+mod digest;
 mod error;
 mod format;
 pub mod formats;
@@ -38,6 +39,7 @@ pub mod testdata;
 pub mod topology;
 pub mod write;
 
+pub use digest::{same_content, MeshDigest};
 pub use error::{Location, MeshError};
 pub use format::{detect_format, Format};
 pub use formats::gltf::embed_external_buffers;

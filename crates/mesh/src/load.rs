@@ -159,7 +159,7 @@ fn is_parse_error(e: &MeshError) -> bool {
 
 fn location_of(e: &MeshError) -> crate::Location {
     match e {
-        MeshError::Malformed { at, .. } | MeshError::Truncated { at, .. } => *at,
+        MeshError::Malformed { at, .. } | MeshError::Truncated { at, .. } => at.clone(),
         _ => crate::Location::Byte(0),
     }
 }

@@ -2,8 +2,10 @@
 //! loader must give: used by this crate's tests and by the server's tests,
 //! which send every one of them over HTTP.
 
+use serde_json::{json, Value};
+
 use crate::shapes::icosphere;
-use crate::write::{self, GltfOptions, PlyEncoding};
+use crate::write::{self, GltfGeometry, GltfOptions, PlyEncoding};
 use crate::Location;
 
 /// One broken input.
@@ -34,6 +36,34 @@ fn case(
 fn at(mut c: Case, loc: Location) -> Case {
     c.at = Some(loc);
     c
+}
+
+/// A `.gltf` (buffers embedded) of `geometry`, edited by `edit`.
+fn edited_gltf(geometry: GltfGeometry, edit: impl FnOnce(&mut Value)) -> Vec<u8> {
+    let sphere = icosphere(1.0, 1);
+    let bytes = write::gltf_embedded(
+        &sphere,
+        &GltfOptions {
+            geometry,
+            ..GltfOptions::default()
+        },
+    );
+    let mut doc: Value = serde_json::from_slice(&bytes).expect("the writer writes JSON");
+    edit(&mut doc);
+    serde_json::to_vec_pretty(&doc).expect("JSON")
+}
+
+fn set(doc: &mut Value, pointer: &str, value: Value) {
+    *doc.pointer_mut(pointer)
+        .unwrap_or_else(|| panic!("{pointer} is in the written document")) = value;
+}
+
+fn json_at(path: &str, line: Option<usize>, column: Option<usize>) -> Location {
+    Location::Json {
+        path: path.into(),
+        line,
+        column,
+    }
 }
 
 fn ply_header(format: &str, nv: u64, nf: u64) -> String {
@@ -69,6 +99,21 @@ pub fn broken_inputs() -> Vec<Case> {
     let missing_accessor = gltf.replacen("\"POSITION\": 0", "\"POSITION\": 5", 1);
     assert_ne!(missing_accessor, gltf);
 
+    let draco = GltfGeometry::Draco {
+        bits: 14,
+        edgebreaker: true,
+    };
+    let meshopt = GltfGeometry::Meshopt { exponential: false };
+    let meshopt_ext = "/bufferViews/0/extensions/EXT_meshopt_compression";
+    // A node graph where each level names the next one twice: 2^30 paths
+    // (the mesh is on the root, so that no vertex limit stops it first).
+    let mut dag_nodes: Vec<Value> = (0..30)
+        .map(|k| json!({"children": [k + 1, k + 1]}))
+        .collect();
+    dag_nodes[0]["mesh"] = json!(0);
+    dag_nodes.push(json!({}));
+    let dag = edited_gltf(GltfGeometry::Plain, |d| set(d, "/nodes", json!(dag_nodes)));
+
     vec![
         case("empty input", "x.obj", b"".to_vec(), "empty_input"),
         at(case("OFF truncated in the vertices", "x.off", "OFF\n4 1 0\n0 0 0\n1 0 0\n", "truncated_file"), Location::Line(5)),
@@ -81,7 +126,16 @@ pub fn broken_inputs() -> Vec<Case> {
         case("OFF without faces (a point cloud)", "x.off", "OFF\n3 0 0\n0 0 0\n1 0 0\n0 1 0\n", "no_triangles"),
         case("OFF face lists fewer corners than it declares", "x.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n4 0 1 2\n", "malformed_file"),
         case("not an OFF header", "x.off", "FOO\n", "malformed_file"),
-        case("binary OFF", "x.off", "OFF BINARY\n", "unsupported_feature"),
+        case("binary OFF without a body", "x.off", "OFF BINARY\n", "truncated_file"),
+        case("binary OFF with more faces than bytes", "x.off", {
+            let mut b = b"OFF BINARY\n".to_vec();
+            for v in [3i32, 1000, 0] {
+                b.extend(v.to_be_bytes());
+            }
+            b.extend([0u8; 36]);
+            b
+        }, "truncated_file"),
+        case("OFF inside a geomview appearance block", "x.off", "appearance { shading flat }\nOFF\n3 1 0\n", "unsupported_feature"),
         at(case("binary PLY truncated body", "x.ply", ply_be[..ply_be.len() - 7].to_vec(), "truncated_file"), Location::Byte(ply_be.len() as u64 - 12)),
         case("PLY header claims 2^40 vertices", "x.ply", ply_header("binary_little_endian", 1 << 40, 1), "too_many_vertices"),
         case("PLY header claims more records than the body holds", "x.ply", ply_header("binary_little_endian", 1_000_000, 1) + "abc", "truncated_file"),
@@ -109,13 +163,39 @@ pub fn broken_inputs() -> Vec<Case> {
         case("OBJ negative index before any vertex", "x.obj", "f -1 -2 -3\nv 0 0 0\n", "index_out_of_range"),
         case("OBJ that is not text", "x.obj", b"v 0 0 0\n\xff\xfe\x00\x01".to_vec(), "malformed_file"),
         case("OBJ with vertices only", "x.obj", "v 0 0 0\nv 1 0 0\n", "no_triangles"),
-        case("GLB garbage after the magic", "x.glb", b"glTF\x02\x00\x00\x00garbage-garbage-garbage".to_vec(), "malformed_file"),
+        case("GLB garbage after the magic (a length it does not have)", "x.glb", b"glTF\x02\x00\x00\x00garbage-garbage-garbage".to_vec(), "truncated_file"),
         case("GLB header declares a length under 12 bytes", "x.glb", b"glTF\x02\x00\x00\x00\x05\x00\x00\x00{}".to_vec(), "malformed_file"),
-        case("GLB truncated", "x.glb", glb[..glb.len() / 2].to_vec(), "malformed_file"),
-        case("glTF JSON truncated", "x.gltf", gltf[..gltf.len() / 2].to_string(), "malformed_file"),
+        case("GLB truncated", "x.glb", glb[..glb.len() / 2].to_vec(), "truncated_file"),
+        case("glTF JSON truncated", "x.gltf", gltf[..gltf.len() / 2].to_string(), "truncated_file"),
         case("glTF external buffer in an upload", "x.gltf", external, "external_reference"),
         case("glTF deeply nested nodes", "x.glb", deep, "nesting_too_deep"),
-        case("glTF node cycle", "x.gltf", cycle, "nesting_too_deep"),
+        at(case("glTF node cycle", "x.gltf", cycle, "malformed_file"), Location::json("nodes[1].children[0]")),
+        case("glTF node graph of 2^30 placements", "x.gltf", dag, "too_many_instances"),
+        case("glTF 1.0", "x.gltf", r#"{"asset": {"version": "1.0"}, "meshes": {"box": {}}}"#, "unsupported_feature"),
+        case("GLB version 1 (binary glTF 1.0)", "x.glb", b"glTF\x01\x00\x00\x00\x14\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00".to_vec(), "unsupported_feature"),
+        at(case("glTF JSON syntax error", "x.gltf", "{\"asset\": {\"version\": \"2.0\"},\n  \"meshes\": [}\n", "malformed_file"), json_at("", Some(2), Some(14))),
+        at(case("glTF value of the wrong type", "x.gltf", "{\"asset\": {\"version\": \"2.0\"},\n\"accessors\": [{\"count\": \"many\"}]}", "malformed_file"), json_at("accessors[0].count", Some(2), Some(30))),
+        case("glTF requires Gaussian splats", "x.gltf", edited_gltf(GltfGeometry::Plain, |d| d["extensionsRequired"] = json!(["KHR_gaussian_splatting"])), "unsupported_feature"),
+        case("glTF geometry in an unknown required extension", "x.gltf", edited_gltf(GltfGeometry::Plain, |d| {
+            d["extensionsRequired"] = json!(["VENDOR_mesh_compression"]);
+            d["accessors"][0].as_object_mut().map(|a| a.remove("bufferView"));
+        }), "unsupported_feature"),
+        at(case("glTF sparse count over the accessor's", "x.gltf", edited_gltf(GltfGeometry::Sparse, |d| set(d, "/accessors/0/sparse/count", json!(100_000))), "malformed_file"), Location::json("accessors[0].sparse.count")),
+        case("glTF sparse values past their view", "x.gltf", edited_gltf(GltfGeometry::Sparse, |d| d["accessors"][0]["sparse"]["values"]["byteOffset"] = json!(4096)), "truncated_file"),
+        case("glTF Draco stream cut short", "x.gltf", edited_gltf(draco, |d| set(d, "/bufferViews/0/byteLength", json!(24))), "malformed_file"),
+        case("glTF Draco stream that starts mid-way", "x.gltf", edited_gltf(draco, |d| {
+            let len = d["bufferViews"][0]["byteLength"].as_u64().unwrap_or(16);
+            set(d, "/bufferViews/0/byteOffset", json!(8));
+            set(d, "/bufferViews/0/byteLength", json!(len - 8));
+        }), "malformed_file"),
+        at(case("glTF Draco POSITION id missing", "x.gltf", edited_gltf(draco, |d| set(d, "/meshes/0/primitives/0/extensions/KHR_draco_mesh_compression/attributes/POSITION", json!(7))), "malformed_file"), Location::json("meshes[0].primitives[0].extensions.KHR_draco_mesh_compression")),
+        at(case("glTF meshopt stride the decoder refuses", "x.gltf", edited_gltf(meshopt, |d| set(d, &format!("{meshopt_ext}/byteStride"), json!(6))), "malformed_file"), Location::json("bufferViews[0].extensions.EXT_meshopt_compression")),
+        case("glTF meshopt stream cut short", "x.gltf", edited_gltf(meshopt, |d| set(d, &format!("{meshopt_ext}/byteLength"), json!(16))), "malformed_file"),
+        case("glTF meshopt stream past its buffer", "x.gltf", edited_gltf(meshopt, |d| set(d, &format!("{meshopt_ext}/byteOffset"), json!(1 << 20))), "truncated_file"),
+        at(case("glTF meshopt view read without its extension", "x.gltf", edited_gltf(meshopt, |d| {
+            d["bufferViews"][0].as_object_mut().map(|v| v.remove("extensions"));
+        }), "malformed_file"), Location::json("buffers[1]")),
+        case("PLY triangle strip index out of range", "x.ply", "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement tristrips 1\nproperty list int int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n4 0 1 2 9\n", "index_out_of_range"),
         case("glTF accessor beyond its buffer", "x.gltf", short_accessor, "truncated_file"),
         case("glTF data URI that is not base64", "x.gltf", bad_base64, "malformed_file"),
         case("glTF POSITION names a missing accessor", "x.gltf", missing_accessor, "malformed_file"),

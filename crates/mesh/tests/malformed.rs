@@ -9,30 +9,39 @@ use heatseek_mesh::{load, Input, LoadOptions, MeshError};
 #[test]
 fn every_broken_input_gives_its_typed_error() {
     let cases = cases();
-    assert!(cases.len() >= 20);
+    assert!(cases.len() >= 50);
+    let mut wrong = Vec::new();
     for c in &cases {
         let mut input = Input::bytes(&c.bytes);
         input.name = c.name;
-        let result = load(&input, &LoadOptions::default());
-        let err = match result {
-            Ok(m) => panic!(
-                "{}: loaded {} faces instead of failing",
-                c.what,
-                m.mesh.faces.len()
-            ),
+        let err = match load(&input, &LoadOptions::default()) {
+            Ok(m) => {
+                wrong.push(format!(
+                    "{}: loaded {} faces instead of failing",
+                    c.what,
+                    m.mesh.faces.len()
+                ));
+                continue;
+            }
             Err(e) => e,
         };
-        assert_eq!(err.code(), c.code, "{}: {err}", c.what);
         assert!(!err.to_string().is_empty());
-        if let Some(loc) = c.at {
+        if err.code() != c.code {
+            wrong.push(format!(
+                "{}: {} instead of {} ({err})",
+                c.what,
+                err.code(),
+                c.code
+            ));
+        }
+        if let Some(loc) = &c.at {
             match &err {
-                MeshError::Malformed { at, .. } | MeshError::Truncated { at, .. } => {
-                    assert_eq!(*at, loc, "{}: {err}", c.what)
-                }
-                other => panic!("{}: no location in {other}", c.what),
+                MeshError::Malformed { at, .. } | MeshError::Truncated { at, .. } if at == loc => {}
+                other => wrong.push(format!("{}: at {loc} expected, got {other}", c.what)),
             }
         }
     }
+    assert!(wrong.is_empty(), "{}", wrong.join("\n"));
 }
 
 #[test]

@@ -192,6 +192,7 @@ fn gltf_node_transform_is_applied_and_mirroring_keeps_orientation() {
             matrix: Some(m),
             indexed: true,
             parents: 3,
+            ..Default::default()
         },
     );
     let loaded = read(&bytes, "s.glb");
@@ -391,4 +392,214 @@ fn external_gltf_buffers_are_embedded_for_later_loading_without_the_folder() {
     // A document without external buffers is unchanged.
     let plain = heatseek_mesh::write::gltf_embedded(&mesh, &Default::default());
     assert_eq!(embed_external_buffers(&plain, dir.path()).unwrap(), plain);
+}
+
+/// Text files as real exporters write them (each quirk seen in a corpus of
+/// third-party files) load to the same mesh as the plain file.
+#[test]
+fn what_exporters_write_in_the_text_formats() {
+    let shape = test_shape();
+    let plain_off = String::from_utf8(write::off(&shape)).unwrap();
+    let plain_obj = String::from_utf8(write::obj(&shape)).unwrap();
+    let plain_ply = String::from_utf8(write::ply(&shape, PlyEncoding::Ascii, true)).unwrap();
+    let stl = String::from_utf8(write::stl_ascii(&shape)).unwrap();
+    let ply_binary = write::ply(&shape, PlyEncoding::BinaryLittleEndian, false);
+    let mut cases: Vec<(&str, &str, Vec<u8>)> = vec![
+        // ModelNet: counts glued to the header word.
+        (
+            "t.off",
+            "OFF with counts glued to OFF",
+            plain_off.replacen("OFF\n", "OFF", 1).into_bytes(),
+        ),
+        // geomview: the header word is optional.
+        (
+            "t.off",
+            "OFF without its header word",
+            plain_off.replacen("OFF\n", "", 1).into_bytes(),
+        ),
+        // libigl: one long face over several lines.
+        ("t.off", "OFF face over several lines", {
+            let mut lines: Vec<String> = plain_off.lines().map(String::from).collect();
+            let last = lines.len() - 1;
+            lines[last] = lines[last].replace(' ', "\n");
+            (lines.join("\n") + "\n").into_bytes()
+        }),
+        (
+            "t.off",
+            "OFF with CR line endings",
+            plain_off.replace('\n', "\r").into_bytes(),
+        ),
+        // Rhino: CR-only line endings in the header of a binary PLY.
+        ("t.ply", "binary PLY with a CR-only header", {
+            let end = ply_binary
+                .windows(11)
+                .position(|w| w == b"end_header\n")
+                .unwrap()
+                + 11;
+            let mut b: Vec<u8> = ply_binary[..end]
+                .iter()
+                .map(|&c| if c == b'\n' { b'\r' } else { c })
+                .collect();
+            b.extend_from_slice(&ply_binary[end..]);
+            b
+        }),
+        (
+            "t.ply",
+            "ASCII PLY with CR line endings",
+            plain_ply.replace('\n', "\r").into_bytes(),
+        ),
+        // MeshLab: a texture-coordinate list and a texture number on each
+        // face, and (VCG) more values on a line than the header declares;
+        // Blender 2.4: a stray header line.
+        (
+            "t.ply",
+            "PLY faces with texcoord lists, surplus values and a stray header line",
+            {
+                let (head, body) = plain_ply.split_once("end_header\n").unwrap();
+                let head = head
+                .replace("format ascii 1.0\n", "format ascii 1.0\nCreated by Blender3D 247\n")
+                .replace(
+                    "property list uchar int vertex_indices\n",
+                    "property list uchar int vertex_indices\nproperty list uchar float texcoord\nproperty int texnumber\n",
+                );
+                let nv = shape.vertices.len();
+                let body: Vec<String> = body
+                    .lines()
+                    .enumerate()
+                    .map(|(i, l)| {
+                        if i < nv {
+                            l.to_string()
+                        } else {
+                            format!("{l} 6 0 0.5 1 0 0.5 1 0 9 9 9")
+                        }
+                    })
+                    .collect();
+                format!("{head}end_header\n{}\n", body.join("\n")).into_bytes()
+            },
+        ),
+        // Old Stanford scans (MeshLab's samples): one triangle strip
+        // element with -1 separators.
+        ("t.ply", "PLY triangle strips", {
+            let (head, body) = plain_ply.split_once("end_header\n").unwrap();
+            let nv = shape.vertices.len();
+            let head = head
+                .replace(
+                    &format!("element face {}\n", shape.faces.len()),
+                    "element tristrips 1\n",
+                )
+                .replace(
+                    "property list uchar int vertex_indices",
+                    "property list int int vertex_indices",
+                );
+            let verts: Vec<&str> = body.lines().take(nv).collect();
+            // Each triangle as its own 3-strip, the last followed by a
+            // strip of two (no triangle) to test both separators.
+            let mut strip: Vec<String> = Vec::new();
+            for f in &shape.faces {
+                strip.extend(f.iter().map(|i| i.to_string()));
+                strip.push("-1".into());
+            }
+            strip.extend(["0".to_string(), "1".to_string()]);
+            format!(
+                "{head}end_header\n{}\n{} {}\n",
+                verts.join("\n"),
+                strip.len(),
+                strip.join(" ")
+            )
+            .into_bytes()
+        }),
+        (
+            "t.obj",
+            "OBJ with line continuations",
+            plain_obj.replacen("f ", "f \\\n", 5).into_bytes(),
+        ),
+        (
+            "t.obj",
+            "OBJ with vertex colours on some vertices, materials and a short face",
+            {
+                let mut s = String::from("mtllib missing.mtl\nusemtl \nf 1 2\n");
+                for (i, l) in plain_obj.lines().enumerate() {
+                    s.push_str(l);
+                    if i % 2 == 0 && l.starts_with("v ") {
+                        s.push_str(" 0.5 0.25 1");
+                    }
+                    s.push('\n');
+                }
+                s.into_bytes()
+            },
+        ),
+        ("t.obj", "OBJ in UTF-16 with a byte-order mark", {
+            let mut b = vec![0xFE, 0xFF];
+            for u in plain_obj.encode_utf16() {
+                b.extend(u.to_be_bytes());
+            }
+            b
+        }),
+        (
+            "t.obj",
+            "OBJ with Latin-1 in a group name",
+            [
+                b"g Terraind\xe6k\n".to_vec(),
+                plain_obj.clone().into_bytes(),
+            ]
+            .concat(),
+        ),
+        (
+            "t.stl",
+            "ASCII STL with CR line endings",
+            stl.replace('\n', "\r").into_bytes(),
+        ),
+    ];
+    // Binary OFF: pmp writes it little-endian without per-face colour
+    // counts, geomview big-endian with them.
+    for big in [false, true] {
+        let mut b = b"OFF BINARY\n".to_vec();
+        let int = |v: i32| {
+            if big {
+                v.to_be_bytes()
+            } else {
+                v.to_le_bytes()
+            }
+        };
+        for v in [shape.vertices.len() as i32, shape.faces.len() as i32, 0] {
+            b.extend(int(v));
+        }
+        for p in &shape.vertices {
+            for &c in p {
+                b.extend(if big {
+                    (c as f32).to_be_bytes()
+                } else {
+                    (c as f32).to_le_bytes()
+                });
+            }
+        }
+        for f in &shape.faces {
+            b.extend(int(3));
+            for &i in f {
+                b.extend(int(i as i32));
+            }
+            if big {
+                b.extend(int(0));
+            }
+        }
+        cases.push((
+            "t.off",
+            if big {
+                "binary OFF, geomview"
+            } else {
+                "binary OFF, pmp"
+            },
+            b,
+        ));
+    }
+    for (name, what, bytes) in cases {
+        let m = read(&bytes, name);
+        assert_eq!(m.mesh.vertices.len(), shape.vertices.len(), "{what}");
+        assert_eq!(m.mesh.faces.len(), shape.faces.len(), "{what}");
+        assert!(
+            sorted_vertices(&m.mesh) == sorted_vertices(&shape),
+            "{what}: other vertices"
+        );
+        assert_eq!(m.report.flipped_faces, 0, "{what}: {}", m.report.summary());
+    }
 }

@@ -64,9 +64,9 @@ impl From<MeshError> for ApiError {
         let status = match &e {
             MeshError::UnknownFormat { .. } => StatusCode::UNSUPPORTED_MEDIA_TYPE,
             MeshError::Empty => StatusCode::BAD_REQUEST,
-            MeshError::TooManyVertices { .. } | MeshError::TooManyFaces { .. } => {
-                StatusCode::PAYLOAD_TOO_LARGE
-            }
+            MeshError::TooManyVertices { .. }
+            | MeshError::TooManyFaces { .. }
+            | MeshError::TooManyInstances { .. } => StatusCode::PAYLOAD_TOO_LARGE,
             MeshError::Io { .. } => StatusCode::INTERNAL_SERVER_ERROR,
             _ => StatusCode::UNPROCESSABLE_ENTITY,
         };

@@ -11,7 +11,7 @@ use axum::response::{IntoResponse, Response};
 use axum::Json;
 use heatseek_ingest::{check_size, process, LibraryError, Method};
 use heatseek_mesh::Input;
-use heatseek_store::{NewUpload, RetrainTask, TaskStatus};
+use heatseek_store::{DuplicatePolicy, NewUpload, RetrainTask, TaskStatus};
 use serde::de::DeserializeOwned;
 use serde::Deserialize;
 use serde_json::json;
@@ -91,9 +91,24 @@ pub struct UploadParams {
     /// Answer when the task is done (or the request timeout passes).
     #[serde(default)]
     pub wait: bool,
+    /// What to do when the model's mesh (after repair: the same vertices
+    /// and faces, in any order and any file format) is already stored:
+    /// `keep` (the default) stores it again and the task names the shape
+    /// it repeats (`duplicate_of`); `skip` stores nothing, and the task
+    /// succeeds with `skipped: true` and `duplicate_of`.
+    pub on_duplicate: Option<String>,
 }
 
 impl UploadParams {
+    fn on_duplicate(&self) -> Result<DuplicatePolicy, ApiError> {
+        match &self.on_duplicate {
+            None => Ok(DuplicatePolicy::Keep),
+            Some(p) => p
+                .parse()
+                .map_err(|e: String| ApiError::bad_request("invalid_parameter", e)),
+        }
+    }
+
     fn model(&self) -> ModelParams {
         ModelParams {
             name: self.name.clone(),
@@ -138,6 +153,7 @@ pub async fn upload(
     req: Request,
 ) -> Result<Response, ApiError> {
     check_length(req.headers(), s.config.max_body_bytes)?;
+    let on_duplicate = p.on_duplicate()?;
     // The body (within the limit) is read before a refusal, so that a
     // client still sending it gets the answer, not a reset connection.
     let models = models(req, &p.model(), s.config.max_body_bytes).await?;
@@ -177,6 +193,7 @@ pub async fn upload(
             file_name: m.file_name.clone(),
             format: m.format.map(|f| f.name().to_string()),
             collection: p.collection.clone(),
+            on_duplicate,
         })
         .collect();
     let bytes: u64 = uploads.iter().map(|u| u.bytes.len() as u64).sum();

@@ -52,8 +52,13 @@ pub struct TaskView {
     pub kind: String,
     /// `enqueued`, `processing`, `succeeded` or `failed`.
     pub status: String,
-    /// The shape an ingest task creates.
+    /// The shape an ingest task creates (none when it was skipped).
     pub shape: Option<u64>,
+    /// The stored shape whose mesh this upload repeats (ingest tasks).
+    pub duplicate_of: Option<u64>,
+    /// Whether the upload was not stored because it repeats `duplicate_of`
+    /// and asked `on_duplicate=skip`.
+    pub skipped: bool,
     /// The shape's name (ingest tasks).
     pub name: Option<String>,
     /// The vocabulary version a retrain produced.
@@ -74,6 +79,8 @@ impl From<&Task> for TaskView {
             kind: t.kind.name().into(),
             status: t.status.name().into(),
             shape: t.shape(),
+            duplicate_of: t.duplicate_of,
+            skipped: t.skipped(),
             name: match &t.kind {
                 TaskKind::Ingest(i) => Some(i.name.clone()),
                 TaskKind::Retrain(_) => None,

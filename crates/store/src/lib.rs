@@ -20,6 +20,10 @@
 //! | `tasks` | task id | [`Task`] |
 //! | `thumbnails` | shape id | a PNG picture of the shape |
 //!
+//! A shape record carries its mesh's content digest
+//! (`heatseek_mesh::MeshDigest`), so that the library can recognise the
+//! same mesh uploaded again in other bytes.
+//!
 //! Values use a compact binary encoding with a layout byte (`codec`). The
 //! schema version in `meta` is checked on open: older stores are migrated by
 //! the numbered migrations in the workspace's `migrations/` folder, newer
@@ -36,9 +40,9 @@ mod sled_store;
 pub mod testdata;
 
 pub use record::{
-    content_hash, now_ms, Encoding, IngestTask, RetrainTask, ShapeId, ShapeRecord, ShapeSummary,
-    SpectrumInfo, Stage, Task, TaskError, TaskId, TaskKind, TaskStatus, VocabularyRecord,
-    VocabularyVersion,
+    content_hash, now_ms, DuplicatePolicy, Encoding, IngestTask, RetrainTask, ShapeId, ShapeRecord,
+    ShapeSummary, SpectrumInfo, Stage, Task, TaskError, TaskId, TaskKind, TaskStatus,
+    VocabularyRecord, VocabularyVersion,
 };
 pub use schema::SCHEMA_VERSION;
 pub use sled_store::{RecordSize, SledStore, StoreOptions};
@@ -85,6 +89,8 @@ pub struct NewUpload {
     pub file_name: Option<String>,
     pub format: Option<String>,
     pub collection: Option<String>,
+    /// What the task does when the mesh is already in the library.
+    pub on_duplicate: DuplicatePolicy,
 }
 
 /// What an ingest task produced.

@@ -9,7 +9,7 @@
 //!   BoF and SS-BoF vectors under one vocabulary.
 
 use heatseek_descriptor::{Vocabulary, VocabularyParams};
-use heatseek_mesh::{MeshStats, RepairReport};
+use heatseek_mesh::{MeshDigest, MeshStats, RepairReport};
 use serde::{Deserialize, Serialize};
 
 pub use heatseek_descriptor::ShapeSummary;
@@ -41,6 +41,43 @@ pub struct ShapeRecord {
     pub spectrum: SpectrumInfo,
     /// The first eigenvalues of the area-normalized shape (Shape DNA).
     pub shape_dna: Vec<f32>,
+    /// The content fingerprint of the clean mesh, to recognise the same
+    /// mesh uploaded again in other bytes (`None` for shapes stored before
+    /// schema 3 whose upload was not kept).
+    pub digest: Option<MeshDigest>,
+}
+
+/// What an upload whose mesh is already in the library becomes.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DuplicatePolicy {
+    /// Stored as a shape of its own; the task records the shape it repeats.
+    #[default]
+    Keep,
+    /// Not stored; the task succeeds and records the shape it repeats.
+    Skip,
+}
+
+impl DuplicatePolicy {
+    pub fn name(self) -> &'static str {
+        match self {
+            DuplicatePolicy::Keep => "keep",
+            DuplicatePolicy::Skip => "skip",
+        }
+    }
+}
+
+impl std::str::FromStr for DuplicatePolicy {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "keep" => Ok(DuplicatePolicy::Keep),
+            "skip" => Ok(DuplicatePolicy::Skip),
+            other => Err(format!(
+                "unknown duplicate policy `{other}` (expected keep or skip)"
+            )),
+        }
+    }
 }
 
 /// What the eigen solve found.
@@ -125,6 +162,8 @@ pub struct IngestTask {
     pub upload_bytes: u64,
     pub keep_upload: bool,
     pub collection: Option<String>,
+    /// What to do when the mesh is already in the library.
+    pub on_duplicate: DuplicatePolicy,
 }
 
 /// A vocabulary retraining request; `None` takes the configured default.
@@ -180,14 +219,26 @@ pub struct Task {
     pub attempts: u32,
     /// The vocabulary version a retrain produced.
     pub vocabulary: Option<VocabularyVersion>,
+    /// The stored shape whose mesh an ingest task's upload repeats.
+    pub duplicate_of: Option<ShapeId>,
 }
 
 impl Task {
+    /// The shape an ingest task creates (none for a skipped duplicate).
     pub fn shape(&self) -> Option<ShapeId> {
         match &self.kind {
+            TaskKind::Ingest(_) if self.skipped() => None,
             TaskKind::Ingest(t) => Some(t.shape),
             TaskKind::Retrain(_) => None,
         }
+    }
+
+    /// Whether an ingest task succeeded without storing its shape, because
+    /// it repeats `duplicate_of` and asked to skip duplicates.
+    pub fn skipped(&self) -> bool {
+        matches!(&self.kind, TaskKind::Ingest(t) if t.on_duplicate == DuplicatePolicy::Skip)
+            && self.duplicate_of.is_some()
+            && self.status == TaskStatus::Succeeded
     }
 }
 

@@ -11,14 +11,17 @@ use crate::StoreError;
 
 #[path = "../../../migrations/0001_split_shape_records.rs"]
 pub(crate) mod m0001_split_shape_records;
+#[path = "../../../migrations/0002_mesh_digests.rs"]
+pub(crate) mod m0002_mesh_digests;
 
 /// The schema this build writes.
-pub const SCHEMA_VERSION: u32 = 2;
+pub const SCHEMA_VERSION: u32 = 3;
 
 type Migration = fn(&sled::Db) -> Result<(), String>;
 
 /// `MIGRATIONS[i]` takes schema `i + 1` to `i + 2`.
-const MIGRATIONS: [Migration; (SCHEMA_VERSION - 1) as usize] = [m0001_split_shape_records::run];
+const MIGRATIONS: [Migration; (SCHEMA_VERSION - 1) as usize] =
+    [m0001_split_shape_records::run, m0002_mesh_digests::run];
 
 pub(crate) fn read_version(db: &sled::Db) -> Result<Option<u32>, StoreError> {
     let meta = db.open_tree("meta")?;

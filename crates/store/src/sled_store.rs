@@ -14,12 +14,14 @@ use crate::{
 };
 
 /// Layout bytes of each value type (see `codec`). `ShapeRecord` starts at 2:
-/// layout 1 is schema 1's record, which also held the summary and encoding.
-pub(crate) const SHAPE_LAYOUT: u8 = 2;
+/// layout 1 is schema 1's record, which also held the summary and encoding;
+/// layout 3 (schema 3) adds the mesh digest.
+pub(crate) const SHAPE_LAYOUT: u8 = 3;
 pub(crate) const SUMMARY_LAYOUT: u8 = 1;
 pub(crate) const ENCODING_LAYOUT: u8 = 1;
 pub(crate) const VOCABULARY_LAYOUT: u8 = 1;
-pub(crate) const TASK_LAYOUT: u8 = 1;
+/// Layout 2 (schema 3) adds the duplicate policy and `duplicate_of`.
+pub(crate) const TASK_LAYOUT: u8 = 2;
 
 pub(crate) const META_SCHEMA: &[u8] = b"schema_version";
 const META_NEXT_SHAPE: &[u8] = b"next_shape_id";
@@ -254,6 +256,7 @@ impl Store for SledStore {
                             upload_bytes: u.bytes.len() as u64,
                             keep_upload: self.options.keep_uploads,
                             collection: u.collection.clone(),
+                            on_duplicate: u.on_duplicate,
                         }),
                         status: TaskStatus::Enqueued,
                         error: None,
@@ -263,6 +266,7 @@ impl Store for SledStore {
                         stages: Vec::new(),
                         attempts: 0,
                         vocabulary: None,
+                        duplicate_of: None,
                     };
                     let value = match Self::task_value(&task) {
                         Ok(v) => v,
@@ -293,6 +297,7 @@ impl Store for SledStore {
                     stages: Vec::new(),
                     attempts: 0,
                     vocabulary: None,
+                    duplicate_of: None,
                 };
                 match Self::task_value(&task) {
                     Ok(v) => tasks.insert(&id_key(id), v)?,

@@ -45,6 +45,7 @@ pub fn record(id: u64) -> ShapeRecord {
         shape_dna: (0..100)
             .map(|i| (i as f32 + 1.0) * 1e-3 * (id as f32 + 1.0))
             .collect(),
+        digest: None,
     }
 }
 

@@ -1,10 +1,11 @@
 //! Round trips of every tree, the task queue, uploads by content hash,
 //! deletion, vocabulary versions, and refusal of stores this build cannot read.
 
+use heatseek_mesh::MeshDigest;
 use heatseek_store::testdata::{encoding, record, summary, vocabulary};
 use heatseek_store::{
-    IngestedShape, NewUpload, RetrainTask, SledStore, Store, StoreError, StoreOptions, TaskKind,
-    TaskStatus, SCHEMA_VERSION,
+    DuplicatePolicy, IngestedShape, NewUpload, RetrainTask, SledStore, Store, StoreError,
+    StoreOptions, TaskKind, TaskStatus, SCHEMA_VERSION,
 };
 
 fn upload(name: &str, bytes: &[u8]) -> NewUpload {
@@ -14,7 +15,19 @@ fn upload(name: &str, bytes: &[u8]) -> NewUpload {
         file_name: Some(format!("{name}.obj")),
         format: None,
         collection: Some("parts".into()),
+        // Uploads named b… skip duplicates, so both values round-trip.
+        on_duplicate: if name.starts_with('b') {
+            DuplicatePolicy::Skip
+        } else {
+            DuplicatePolicy::Keep
+        },
     }
+}
+
+/// A digest that depends on `id`.
+fn digest(id: u64) -> MeshDigest {
+    let mesh = heatseek_mesh::shapes::icosphere(id as f64, 1);
+    MeshDigest::of(&mesh)
 }
 
 fn open(dir: &std::path::Path) -> SledStore {
@@ -34,7 +47,9 @@ fn ingest(store: &SledStore, name: &str, bytes: &[u8], version: Option<u32>) -> 
     let mut rec = record(id);
     rec.content_hash = t.upload.clone();
     rec.upload_kept = t.keep_upload;
+    rec.digest = Some(digest(id));
     task.status = TaskStatus::Succeeded;
+    task.duplicate_of = Some(id + 100);
     store
         .finish_ingest(
             &task,
@@ -66,6 +81,7 @@ fn shapes_summaries_encodings_and_tasks_round_trip_across_reopen() {
         let mut expected = record(id);
         let got = store.shape(id).unwrap().expect("record");
         expected.content_hash = got.content_hash.clone();
+        expected.digest = Some(digest(id));
         assert_eq!(got, expected);
         assert_eq!(store.summary(id).unwrap().unwrap(), summary(id));
     }
@@ -95,6 +111,15 @@ fn shapes_summaries_encodings_and_tasks_round_trip_across_reopen() {
     assert_eq!(store.tasks(None, None, 10).unwrap(), tasks);
     assert_eq!(tasks.len(), 2);
     assert!(tasks[0].id > tasks[1].id);
+    assert_eq!(tasks[0].duplicate_of, Some(b + 100));
+    let policies: Vec<DuplicatePolicy> = tasks
+        .iter()
+        .map(|t| match &t.kind {
+            TaskKind::Ingest(i) => i.on_duplicate,
+            TaskKind::Retrain(_) => panic!("an ingest task"),
+        })
+        .collect();
+    assert_eq!(policies, vec![DuplicatePolicy::Skip, DuplicatePolicy::Keep]);
     assert_eq!(store.task_counts().unwrap(), [0, 0, 2, 0]);
     assert!(store.unfinished_tasks().unwrap().is_empty());
     // The kept upload is readable by its hash.

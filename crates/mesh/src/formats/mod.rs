@@ -109,13 +109,20 @@ impl<'a> Lines<'a> {
     /// into whitespace-separated tokens.
     pub(crate) fn next_tokens(&mut self) -> Option<Vec<&'a [u8]>> {
         while !self.rest.is_empty() {
+            // Lines end in `\n`, `\r\n`, or a lone `\r` (old Mac and Rhino
+            // exports).
             let end = self
                 .rest
                 .iter()
-                .position(|&c| c == b'\n')
+                .position(|&c| c == b'\n' || c == b'\r')
                 .unwrap_or(self.rest.len());
             let mut line = &self.rest[..end];
-            self.rest = &self.rest[(end + 1).min(self.rest.len())..];
+            let skip = if self.rest[end..].starts_with(b"\r\n") {
+                2
+            } else {
+                1
+            };
+            self.rest = &self.rest[(end + skip).min(self.rest.len())..];
             self.line += 1;
             if let Some(hash) = line.iter().position(|&c| c == b'#') {
                 line = &line[..hash];

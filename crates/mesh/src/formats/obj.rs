@@ -2,6 +2,20 @@
 //! polygons fan-triangulated, materials never loaded (an `mtllib` line must not
 //! make a server open a file).
 //!
+//! Before `tobj` sees the file, [`geometry_text`] reduces it to the geometry
+//! statements in a form every OBJ reader agrees on, so that what exporters
+//! really write loads:
+//!
+//! - UTF-16 text (with a byte-order mark) is transcoded, and bytes that are
+//!   not UTF-8 (Latin-1 group or material names) are replaced: only names
+//!   and comments can hold them, and neither matters to geometry;
+//! - `\` line continuations are joined (the line numbers of later lines
+//!   stay those of the file);
+//! - `v` keeps its three coordinates (vertex colours and weights, which
+//!   `tobj` refuses when only some vertices have them, are dropped);
+//! - `mtllib` and `usemtl` are dropped, as are faces of fewer than three
+//!   corners (counted as skipped, like points and lines).
+//!
 //! `tobj` reports errors without a line number, so a cheap pre-scan of the `v`
 //! and `f` statements runs first: it finds the line of a malformed coordinate
 //! or an out-of-range index (negative, relative indices included), and gives
@@ -12,7 +26,113 @@ use crate::{Format, LoadOptions, Location, MeshError, RawMesh};
 
 const F: Format = Format::Obj;
 
+/// The geometry statements of an OBJ file as plain UTF-8, one per line,
+/// with the file's line numbering; and the number of faces with fewer than
+/// three corners that were left out.
+pub(crate) fn geometry_text(bytes: &[u8]) -> Result<(Vec<u8>, usize), MeshError> {
+    let text = decode_text(bytes)?;
+    let mut out = Vec::with_capacity(text.len());
+    let mut skipped = 0usize;
+    let mut logical = String::new();
+    let mut pending_breaks = 0usize;
+    // Lines end in `\n`, `\r\n` or a lone `\r`.
+    let mut rest = text.as_str();
+    let mut physical: Vec<&str> = Vec::new();
+    while !rest.is_empty() {
+        let end = rest.find(['\n', '\r']).unwrap_or(rest.len());
+        physical.push(&rest[..end]);
+        let mut next = end;
+        if rest[end..].starts_with("\r\n") {
+            next += 2;
+        } else if end < rest.len() {
+            next += 1;
+        }
+        rest = &rest[next..];
+    }
+    for line in physical {
+        let trimmed = line.trim_end();
+        if let Some(head) = trimmed.strip_suffix('\\') {
+            logical.push_str(head);
+            logical.push(' ');
+            pending_breaks += 1;
+            continue;
+        }
+        logical.push_str(line);
+        skipped += push_statement(&mut out, &logical);
+        out.push(b'\n');
+        // A joined statement keeps the numbering of the lines after it.
+        out.extend(std::iter::repeat_n(b'\n', pending_breaks));
+        logical.clear();
+        pending_breaks = 0;
+    }
+    if !logical.is_empty() {
+        skipped += push_statement(&mut out, &logical);
+        out.push(b'\n');
+    }
+    Ok((out, skipped))
+}
+
+/// Writes the geometry form of one statement; returns 1 if it was a face
+/// of fewer than three corners (left out).
+fn push_statement(out: &mut Vec<u8>, line: &str) -> usize {
+    let body = line.split('#').next().unwrap_or("");
+    let mut tokens = body.split_ascii_whitespace();
+    match tokens.next() {
+        Some("v") => {
+            out.extend_from_slice(b"v");
+            for t in tokens.take(3) {
+                out.push(b' ');
+                out.extend_from_slice(t.as_bytes());
+            }
+            0
+        }
+        Some("f") if tokens.clone().count() < 3 => 1,
+        Some("mtllib" | "usemtl") | None => 0,
+        Some(_) => {
+            out.extend_from_slice(body.trim().as_bytes());
+            0
+        }
+    }
+}
+
+/// The file as UTF-8 text: UTF-16 with a byte-order mark transcoded, other
+/// invalid bytes replaced.
+fn decode_text(bytes: &[u8]) -> Result<String, MeshError> {
+    let utf16 = |big: bool| -> Result<String, MeshError> {
+        let units: Vec<u16> = bytes[2..]
+            .chunks_exact(2)
+            .map(|c| {
+                if big {
+                    u16::from_be_bytes([c[0], c[1]])
+                } else {
+                    u16::from_le_bytes([c[0], c[1]])
+                }
+            })
+            .collect();
+        Ok(String::from_utf16_lossy(&units))
+    };
+    match bytes {
+        [0xFE, 0xFF, ..] => utf16(true),
+        [0xFF, 0xFE, ..] => utf16(false),
+        _ => {
+            // Text never holds a NUL byte; a file that does is binary.
+            if let Some(at) = bytes.iter().position(|&c| c == 0) {
+                let line = bytes[..at].iter().filter(|&&c| c == b'\n').count() + 1;
+                return Err(MeshError::malformed(
+                    F,
+                    Location::Line(line),
+                    "not text (a NUL byte)",
+                ));
+            }
+            let b = bytes.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(bytes);
+            Ok(String::from_utf8_lossy(b).into_owned())
+        }
+    }
+}
+
 pub fn parse(bytes: &[u8], opts: &LoadOptions) -> Result<RawMesh, MeshError> {
+    let (text, short_faces) = geometry_text(bytes)?;
+    let bytes = text.as_slice();
     let (file_vertices, file_faces) = prescan(bytes, opts)?;
     let load = tobj::LoadOptions {
         triangulate: false,
@@ -28,6 +148,8 @@ pub fn parse(bytes: &[u8], opts: &LoadOptions) -> Result<RawMesh, MeshError> {
     let mut raw = RawMesh {
         vertices: Vec::with_capacity(file_vertices),
         faces: Vec::with_capacity(file_faces),
+        faces_skipped: short_faces,
+        polygons: short_faces,
         ..RawMesh::default()
     };
     let mut corners: Vec<u32> = Vec::new();
@@ -86,17 +208,6 @@ pub fn parse(bytes: &[u8], opts: &LoadOptions) -> Result<RawMesh, MeshError> {
 /// Validates `v` and `f` statements with line numbers; returns the number of
 /// vertices and faces in the file.
 fn prescan(bytes: &[u8], opts: &LoadOptions) -> Result<(usize, usize), MeshError> {
-    if std::str::from_utf8(bytes).is_err() {
-        let valid = std::str::from_utf8(bytes)
-            .map_err(|e| e.valid_up_to())
-            .unwrap_err();
-        let line = bytes[..valid].iter().filter(|&&c| c == b'\n').count() + 1;
-        return Err(MeshError::malformed(
-            F,
-            Location::Line(line),
-            "not UTF-8 text",
-        ));
-    }
     let mut lines = Lines::new(bytes);
     let (mut nv, mut nf, mut polygons) = (0usize, 0usize, 0usize);
     while let Some(t) = lines.next_tokens() {

@@ -111,7 +111,8 @@ fn parse_header(bytes: &[u8]) -> Result<Header, MeshError> {
     let mut encoding = None;
     let mut elements: Vec<Element> = Vec::new();
     loop {
-        let Some(len) = bytes[pos..].iter().position(|&c| c == b'\n') else {
+        // Lines end in `\n`, `\r\n`, or a lone `\r` (Rhino writes those).
+        let Some(len) = bytes[pos..].iter().position(|&c| c == b'\n' || c == b'\r') else {
             return Err(MeshError::truncated(
                 F,
                 Location::Line(line_no + 1),
@@ -120,8 +121,10 @@ fn parse_header(bytes: &[u8]) -> Result<Header, MeshError> {
         };
         let line = &bytes[pos..pos + len];
         pos += len + 1;
+        if bytes[pos - 1] == b'\r' && bytes.get(pos) == Some(&b'\n') {
+            pos += 1;
+        }
         line_no += 1;
-        let line = line.strip_suffix(b"\r").unwrap_or(line);
         let t: Vec<&[u8]> = line
             .split(|c| c.is_ascii_whitespace())
             .filter(|t| !t.is_empty())
@@ -193,7 +196,9 @@ fn parse_header(bytes: &[u8]) -> Result<Header, MeshError> {
                 el.props.push(prop);
             }
             Some(b"end_header") => break,
-            Some(other) => return Err(err(format!("unknown header line {:?}", show(other)))),
+            // Exporters write stray lines (Blender 2.4: "Created by
+            // Blender3D …"); nothing but the lines above has meaning.
+            Some(_) => {}
         }
     }
     let encoding = encoding.ok_or_else(|| {
@@ -266,7 +271,8 @@ impl Body<'_> {
 
     fn read_ascii(&mut self, ty: Scalar) -> Result<f64, MeshError> {
         while self.pos < self.bytes.len() && self.bytes[self.pos].is_ascii_whitespace() {
-            if self.bytes[self.pos] == b'\n' {
+            let c = self.bytes[self.pos];
+            if c == b'\n' || (c == b'\r' && self.bytes.get(self.pos + 1) != Some(&b'\n')) {
                 self.line += 1;
             }
             self.pos += 1;
@@ -299,6 +305,17 @@ impl Body<'_> {
         Ok(value)
     }
 
+    /// Ends one element record. An ASCII record is one line: values left on
+    /// it are dropped (VCG writes more per-face values than its header
+    /// declares), so that one odd record cannot shift every later one.
+    fn end_record(&mut self) {
+        if self.encoding == Encoding::Ascii {
+            while self.pos < self.bytes.len() && !matches!(self.bytes[self.pos], b'\n' | b'\r') {
+                self.pos += 1;
+            }
+        }
+    }
+
     /// Reads a list's length, refusing one the remaining input cannot hold.
     fn read_list_len(&mut self, count: Scalar, item: Scalar) -> Result<usize, MeshError> {
         let n = self.read(count)?;
@@ -327,7 +344,7 @@ pub fn parse(bytes: &[u8], opts: &LoadOptions) -> Result<RawMesh, MeshError> {
     let mut body = Body {
         bytes,
         pos: header.body,
-        line: bytes[..header.body].iter().filter(|&&c| c == b'\n').count() + 1,
+        line: line_breaks(&bytes[..header.body]) + 1,
         encoding: header.encoding,
     };
     let nv = header
@@ -389,8 +406,10 @@ pub fn parse(bytes: &[u8], opts: &LoadOptions) -> Result<RawMesh, MeshError> {
                     }
                 }
                 raw.vertices.push(p);
+                body.end_record();
             }
-        } else if el.name == b"face" {
+        } else if el.name == b"face" || el.name == b"tristrips" {
+            let strips = el.name == b"tristrips";
             let Some(list) = el
                 .props
                 .iter()
@@ -399,7 +418,7 @@ pub fn parse(bytes: &[u8], opts: &LoadOptions) -> Result<RawMesh, MeshError> {
                 return Err(MeshError::malformed(
                     F,
                     Location::Line(1),
-                    "the face element has no vertex_indices list",
+                    format!("the {} element has no vertex_indices list", show(&el.name)),
                 ));
             };
             check_face_count(el.count, opts)?;
@@ -416,11 +435,33 @@ pub fn parse(bytes: &[u8], opts: &LoadOptions) -> Result<RawMesh, MeshError> {
                             }
                             let n = body.read_list_len(*count, *item)?;
                             corners.clear();
-                            for _ in 0..n {
-                                let idx = body.read(*item)?;
-                                corners.push(check_index(idx as i64, nv, face)?);
+                            if strips {
+                                // Triangle strips, -1 ending one strip
+                                // and starting the next.
+                                let mut strip: Vec<u32> = Vec::new();
+                                for _ in 0..n {
+                                    let idx = body.read(*item)? as i64;
+                                    if idx == -1 {
+                                        push_strip(&mut raw, &strip);
+                                        strip.clear();
+                                    } else {
+                                        strip.push(check_index(idx, nv, face)?);
+                                    }
+                                    if strip.len() > 2 {
+                                        check_face_count(
+                                            (raw.faces.len() + strip.len()) as u64,
+                                            opts,
+                                        )?;
+                                    }
+                                }
+                                push_strip(&mut raw, &strip);
+                            } else {
+                                for _ in 0..n {
+                                    let idx = body.read(*item)?;
+                                    corners.push(check_index(idx as i64, nv, face)?);
+                                }
+                                raw.push_polygon(&corners);
                             }
-                            raw.push_polygon(&corners);
                             check_face_count(raw.faces.len() as u64, opts)?;
                         }
                         Property::List { count, item, .. } => skip_list(&mut body, *count, *item)?,
@@ -429,6 +470,7 @@ pub fn parse(bytes: &[u8], opts: &LoadOptions) -> Result<RawMesh, MeshError> {
                         }
                     }
                 }
+                body.end_record();
             }
         } else {
             for _ in 0..el.count {
@@ -440,10 +482,32 @@ pub fn parse(bytes: &[u8], opts: &LoadOptions) -> Result<RawMesh, MeshError> {
                         Property::List { count, item, .. } => skip_list(&mut body, *count, *item)?,
                     }
                 }
+                body.end_record();
             }
         }
     }
     Ok(raw)
+}
+
+/// Adds the triangles of one strip (alternate ones reversed, so that all
+/// share the first one's winding).
+fn push_strip(raw: &mut RawMesh, strip: &[u32]) {
+    for i in 0..strip.len().saturating_sub(2) {
+        let (a, b, c) = (strip[i], strip[i + 1], strip[i + 2]);
+        if i % 2 == 0 {
+            raw.push_polygon(&[a, b, c]);
+        } else {
+            raw.push_polygon(&[b, a, c]);
+        }
+    }
+}
+
+/// Line breaks in `b`: `\n`, `\r\n` and lone `\r` each count once.
+fn line_breaks(b: &[u8]) -> usize {
+    b.iter()
+        .enumerate()
+        .filter(|&(i, &c)| c == b'\n' || (c == b'\r' && b.get(i + 1) != Some(&b'\n')))
+        .count()
 }
 
 fn skip_list(body: &mut Body<'_>, count: Scalar, item: Scalar) -> Result<(), MeshError> {

@@ -9,7 +9,7 @@ use std::fmt::Write as _;
 use crate::Mesh;
 
 mod gltf;
-pub use gltf::{glb, glb_container, gltf_embedded, gltf_external, GltfOptions};
+pub use gltf::{glb, glb_container, gltf_embedded, gltf_external, GltfGeometry, GltfOptions};
 
 /// Wavefront OBJ: `v` and `f` statements, 1-based indices.
 pub fn obj(mesh: &Mesh) -> Vec<u8> {
