@@ -6,7 +6,12 @@
 //! then faces that welding made degenerate, zero-area and duplicate faces, then
 //! the vertices those faces alone used, and last the orientation.
 
-use std::collections::{HashMap, HashSet};
+use std::collections::HashMap;
+
+// foldhash: several times faster than the standard SipHash on these small
+// keys, and seeded per process, so crafted coordinates cannot aim at
+// collisions.
+type FastMap<K, V> = HashMap<K, V, foldhash::fast::RandomState>;
 
 use crate::mesh::{bounding_box, norm, sub, triangle_area};
 use crate::topology::{edge_faces, EdgeUse};
@@ -133,8 +138,7 @@ pub fn repair(raw: RawMesh, opts: &RepairOptions) -> Result<(Mesh, RepairReport)
     // only numerically collinear triangles go. Merely thin triangles stay; the
     // Laplacian clamps their cotangents.
     let min_area = (1e-12 * diagonal).powi(2);
-    let mut seen: HashSet<[u32; 3]> = HashSet::with_capacity(faces.len());
-    let mut kept = Vec::with_capacity(faces.len());
+    let mut valid = Vec::with_capacity(faces.len());
     for f in faces {
         if f[0] == f[1] || f[1] == f[2] || f[0] == f[2] {
             report.degenerate_faces += 1;
@@ -149,13 +153,35 @@ pub fn repair(raw: RawMesh, opts: &RepairOptions) -> Result<(Mesh, RepairReport)
             report.zero_area_faces += 1;
             continue;
         }
-        let mut key = f;
-        key.sort_unstable();
-        if !seen.insert(key) {
-            report.duplicate_faces += 1;
-            continue;
+        valid.push(f);
+    }
+    // Duplicates (the same three corners in any order): sorting the corner
+    // sets keeps the first of each in file order, sequentially in memory
+    // (a hash set of millions of faces is a cache miss per face).
+    let mut keys: Vec<([u32; 3], u32)> = valid
+        .iter()
+        .enumerate()
+        .map(|(i, f)| {
+            let mut k = *f;
+            k.sort_unstable();
+            (k, i as u32)
+        })
+        .collect();
+    keys.sort_unstable();
+    let mut duplicate = vec![false; valid.len()];
+    for w in keys.windows(2) {
+        if w[0].0 == w[1].0 {
+            duplicate[w[1].1 as usize] = true;
         }
-        kept.push(f);
+    }
+    drop(keys);
+    let mut kept = Vec::with_capacity(valid.len());
+    for (f, dup) in valid.into_iter().zip(duplicate) {
+        if dup {
+            report.duplicate_faces += 1;
+        } else {
+            kept.push(f);
+        }
     }
     if kept.is_empty() {
         return Err(MeshError::AllDegenerate { faces: input_faces });
@@ -198,12 +224,19 @@ fn compact(vertices: Vec<[f64; 3]>, faces: Vec<[u32; 3]>) -> (Vec<[f64; 3]>, Vec
 }
 
 /// For each vertex, the index of the vertex it is welded to: the first vertex
-/// (in file order) within `dist` of it. A hash grid of cell size `dist` keeps
-/// this O(#V): a neighbour can only lie in the 27 surrounding cells.
+/// (in file order) within `dist` of it that is not itself welded.
+///
+/// Vertices are sorted by their projection on a fixed oblique direction;
+/// a neighbour within `dist` projects within `dist`, and at a welding
+/// distance of 1e-7 of the size that window holds one or two vertices, so
+/// the search is a sort and a sequential sweep. A window that holds many
+/// (points crafted to project alike, or a mesh that is mostly coincident
+/// points) switches to a hash grid, which is O(#V) whatever the layout.
 fn weld_map(vertices: &[[f64; 3]], lo: [f64; 3], dist: f64) -> Vec<u32> {
-    let mut map = Vec::with_capacity(vertices.len());
     if dist <= 0.0 || !dist.is_finite() {
-        let mut exact: HashMap<[u64; 3], u32> = HashMap::with_capacity(vertices.len());
+        let mut map = Vec::with_capacity(vertices.len());
+        let mut exact: FastMap<[u64; 3], u32> =
+            FastMap::with_capacity_and_hasher(vertices.len(), Default::default());
         for (i, v) in vertices.iter().enumerate() {
             // +0.0 and -0.0 are the same point.
             let key = v.map(|c| (c + 0.0).to_bits());
@@ -211,23 +244,104 @@ fn weld_map(vertices: &[[f64; 3]], lo: [f64; 3], dist: f64) -> Vec<u32> {
         }
         return map;
     }
-    let cell =
-        |v: &[f64; 3]| -> [i64; 3] { [0, 1, 2].map(|k| ((v[k] - lo[k]) / dist).floor() as i64) };
-    let mut grid: HashMap<[i64; 3], Vec<u32>> = HashMap::new();
+    weld_by_sweep(vertices, lo, dist).unwrap_or_else(|| weld_by_grid(vertices, lo, dist))
+}
+
+/// Most vertices one sweep window may hold before the grid takes over.
+const SWEEP_WINDOW: usize = 64;
+
+fn weld_by_sweep(vertices: &[[f64; 3]], lo: [f64; 3], dist: f64) -> Option<Vec<u32>> {
+    // An irrational direction, so that no axis-aligned grid of a CAD part
+    // projects onto one value.
+    let n3 = (1.0f64 + 2.0 + 3.0).sqrt();
+    let u = [1.0 / n3, 2.0f64.sqrt() / n3, 3.0f64.sqrt() / n3];
+    let proj: Vec<f64> = vertices
+        .iter()
+        .map(|v| (v[0] - lo[0]) * u[0] + (v[1] - lo[1]) * u[1] + (v[2] - lo[2]) * u[2])
+        .collect();
+    let mut order: Vec<u32> = (0..vertices.len() as u32).collect();
+    order.sort_unstable_by(|&a, &b| proj[a as usize].total_cmp(&proj[b as usize]));
+    let mut rank = vec![0u32; vertices.len()];
+    for (k, &i) in order.iter().enumerate() {
+        rank[i as usize] = k as u32;
+    }
+    let d2 = dist * dist;
+    let mut map = vec![0u32; vertices.len()];
+    let mut representative = vec![false; vertices.len()];
+    for i in 0..vertices.len() {
+        let (p, k) = (proj[i], rank[i] as usize);
+        let mut best: Option<u32> = None;
+        let mut seen = 0usize;
+        let mut consider = |j: u32| {
+            let j_ = j as usize;
+            if j_ < i && representative[j_] {
+                let d = sub(vertices[j_], vertices[i]);
+                if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] <= d2 && best.is_none_or(|b| j < b) {
+                    best = Some(j);
+                }
+            }
+        };
+        for &j in order[..k].iter().rev() {
+            if proj[j as usize] < p - dist {
+                break;
+            }
+            consider(j);
+            seen += 1;
+        }
+        for &j in &order[k + 1..] {
+            if proj[j as usize] > p + dist {
+                break;
+            }
+            consider(j);
+            seen += 1;
+        }
+        if seen > SWEEP_WINDOW {
+            return None;
+        }
+        match best {
+            Some(b) => map[i] = b,
+            None => {
+                representative[i] = true;
+                map[i] = i as u32;
+            }
+        }
+    }
+    Some(map)
+}
+
+/// The same as [`weld_by_sweep`] by a hash grid: with cells of side 2·dist,
+/// a neighbour can only lie in the 2×2×2 block of cells on the side of the
+/// vertex's own cell half the vertex is in.
+fn weld_by_grid(vertices: &[[f64; 3]], lo: [f64; 3], dist: f64) -> Vec<u32> {
+    let mut map = Vec::with_capacity(vertices.len());
+    let side = 2.0 * dist;
+    let mut grid: FastMap<[i64; 3], Vec<u32>> =
+        FastMap::with_capacity_and_hasher(vertices.len(), Default::default());
     let d2 = dist * dist;
     for (i, v) in vertices.iter().enumerate() {
-        let c = cell(v);
+        let scaled = [0, 1, 2].map(|k| (v[k] - lo[k]) / side);
+        let c = scaled.map(|s| s.floor() as i64);
+        // The neighbouring cell on each axis: below when the vertex is in
+        // the lower half of its cell, above otherwise.
+        let step = [0, 1, 2].map(|k| {
+            if scaled[k] - (c[k] as f64) < 0.5 {
+                -1
+            } else {
+                1
+            }
+        });
         let mut target = None;
-        'search: for dx in -1..=1 {
-            for dy in -1..=1 {
-                for dz in -1..=1 {
+        for dx in [0, step[0]] {
+            for dy in [0, step[1]] {
+                for dz in [0, step[2]] {
                     let key = [c[0] + dx, c[1] + dy, c[2] + dz];
                     if let Some(reps) = grid.get(&key) {
                         for &r in reps {
                             let d = sub(vertices[r as usize], *v);
-                            if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] <= d2 {
+                            if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] <= d2
+                                && target.is_none_or(|t| r < t)
+                            {
                                 target = Some(r);
-                                break 'search;
                             }
                         }
                     }
@@ -379,6 +493,48 @@ mod tests {
             repair(soup(vec![], vec![]), &opts()).unwrap_err(),
             MeshError::NoTriangles
         );
+    }
+
+    #[test]
+    fn sweep_and_grid_weld_alike_and_crowds_go_to_the_grid() {
+        // Points on an axis-aligned grid (a CAD part) with jittered copies
+        // within and beyond the welding distance.
+        let mut v = Vec::new();
+        let mut state = 12345u64;
+        let mut rand = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for x in 0..12 {
+            for y in 0..12 {
+                for z in 0..3 {
+                    let p = [x as f64, y as f64, z as f64];
+                    v.push(p);
+                    let j = 2e-3 * rand();
+                    v.push([p[0] + j, p[1], p[2] - j]);
+                }
+            }
+        }
+        let dist = 1.5e-3;
+        let sweep = weld_by_sweep(&v, [0.0; 3], dist).expect("small windows");
+        assert_eq!(sweep, weld_by_grid(&v, [0.0; 3], dist));
+        assert!(
+            sweep.iter().enumerate().any(|(i, &m)| m as usize != i),
+            "some welds"
+        );
+        assert!(
+            sweep
+                .iter()
+                .enumerate()
+                .any(|(i, &m)| i % 2 == 1 && m as usize == i),
+            "some not"
+        );
+        // 100 copies of one point: too crowded a window for the sweep.
+        let crowd = vec![[1.0, 2.0, 3.0]; 100];
+        assert!(weld_by_sweep(&crowd, [0.0; 3], dist).is_none());
+        assert_eq!(weld_map(&crowd, [0.0; 3], dist), vec![0; 100]);
     }
 
     #[test]

@@ -198,7 +198,8 @@ async function loadTasks() {
       const stages = x.stages.map((s) => `${s.name} ${Math.round(s.ms)} ms`).join(', ');
       tr.innerHTML = `<td>${x.id}</td><td>${x.kind}${x.name ? `: ${esc(x.name)}` : ''}</td>
         <td class="${x.status}">${x.status}</td><td>${x.shape ?? (x.vocabulary != null ? `v${x.vocabulary}` : '')}</td>
-        <td>${esc(stages)}</td><td>${x.error ? esc(`${x.error.code}: ${x.error.message}`) : ''}</td>`;
+        <td>${esc(stages)}</td><td>${x.error ? esc(`${x.error.code}: ${x.error.message}`) : ''}${
+          x.duplicate_of != null ? `${x.skipped ? 'skipped: ' : ''}the same mesh as shape ${x.duplicate_of}` : ''}</td>`;
       return tr;
     });
     $('#tasks tbody').replaceChildren(...rows);
