@@ -104,16 +104,9 @@ fn ingest_all(library: &Library, worker: &Worker) -> Vec<u64> {
             _ => upload(&name, write::stl_binary(&m), &format!("{name}.stl")),
         })
         .collect();
-    let tasks = library.store().enqueue_ingest(uploads).unwrap();
-    worker.submit(&tasks.iter().map(|t| t.id).collect::<Vec<_>>());
-    worker.wait_idle();
-    tasks
+    run(library, worker, uploads)
         .iter()
-        .map(|t| {
-            let t = library.store().task(t.id).unwrap().unwrap();
-            assert_eq!(t.status, TaskStatus::Succeeded, "{:?}", t.error);
-            t.shape().unwrap()
-        })
+        .map(|t| t.shape().unwrap())
         .collect()
 }
 

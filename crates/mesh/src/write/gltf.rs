@@ -174,7 +174,6 @@ fn document(mesh: &Mesh, opts: &GltfOptions, buffer_uri: Option<String>) -> (Val
     } else {
         1
     };
-    let per_part = faces.len().div_ceil(parts).max(1) * 3;
     match opts.geometry {
         GltfGeometry::Plain | GltfGeometry::Sparse => {
             let base: Vec<f32> = positions_f32
@@ -211,11 +210,7 @@ fn document(mesh: &Mesh, opts: &GltfOptions, buffer_uri: Option<String>) -> (Val
                 None,
                 Some(34963),
             );
-            for k in 0..parts {
-                let from = (k * per_part).min(indices.len());
-                let to = ((k + 1) * per_part).min(indices.len());
-                index_views.push((iv, 4 * from, to - from));
-            }
+            index_views.extend(split_indices(iv, parts, indices.len()));
         }
         GltfGeometry::Quantized => {
             // q = round((p - centre) / half · 32767); the node maps q back:
@@ -258,11 +253,7 @@ fn document(mesh: &Mesh, opts: &GltfOptions, buffer_uri: Option<String>) -> (Val
                 None,
                 Some(34963),
             );
-            for k in 0..parts {
-                let from = (k * per_part).min(indices.len());
-                let to = ((k + 1) * per_part).min(indices.len());
-                index_views.push((iv, 4 * from, to - from));
-            }
+            index_views.extend(split_indices(iv, parts, indices.len()));
         }
         GltfGeometry::Meshopt { exponential } => {
             // The compressed streams live in buffer 0; the views point into
@@ -310,11 +301,7 @@ fn document(mesh: &Mesh, opts: &GltfOptions, buffer_uri: Option<String>) -> (Val
                 "count": indices.len(), "mode": "TRIANGLES"}}}),
             );
             position["bufferView"] = json!(0);
-            for k in 0..parts {
-                let from = (k * per_part).min(indices.len());
-                let to = ((k + 1) * per_part).min(indices.len());
-                index_views.push((1, 4 * from, to - from));
-            }
+            index_views.extend(split_indices(1, parts, indices.len()));
             buffers_extra.push(json!({"byteLength": 12 * n + 4 * indices.len(),
                 "extensions": {"EXT_meshopt_compression": {"fallback": true}}}));
             used.push("EXT_meshopt_compression");
@@ -380,6 +367,19 @@ fn document(mesh: &Mesh, opts: &GltfOptions, buffer_uri: Option<String>) -> (Val
         doc["extensionsRequired"] = json!(used);
     }
     (doc, bin)
+}
+
+/// `(view, byte offset, count)` of `parts` index accessors that split `len`
+/// indices (whole triangles) of one u32 view.
+fn split_indices(view: usize, parts: usize, len: usize) -> Vec<(usize, usize, usize)> {
+    let per_part = (len / 3).div_ceil(parts).max(1) * 3;
+    (0..parts)
+        .map(|k| {
+            let from = (k * per_part).min(len);
+            let to = ((k + 1) * per_part).min(len);
+            (view, 4 * from, to - from)
+        })
+        .collect()
 }
 
 /// A Draco stream of a triangle mesh (positions #P, indices #T·3): draco's

@@ -357,10 +357,7 @@ impl Walk<'_> {
                 }
             };
             let indices = match prim.indices {
-                Some(i) => Some(
-                    self.reader
-                        .indices(i, &format!("{path}.indices"), self.opts)?,
-                ),
+                Some(i) => Some(self.reader.indices(i, &format!("{path}.indices"))?),
                 None => None,
             };
             (base, count, indices)

@@ -277,12 +277,7 @@ impl<'a> Reader<'a> {
     }
 
     /// Reads an index accessor: unsigned integer scalars; cached.
-    pub fn indices(
-        &mut self,
-        a: u64,
-        path: &str,
-        opts: &LoadOptions,
-    ) -> Result<Rc<Vec<u32>>, MeshError> {
+    pub fn indices(&mut self, a: u64, path: &str) -> Result<Rc<Vec<u32>>, MeshError> {
         if let Some(v) = self.index_lists.get(&a) {
             return Ok(v.clone());
         }
@@ -294,10 +289,10 @@ impl<'a> Reader<'a> {
             ));
         }
         // A strip of n indices makes n - 2 triangles, a list n / 3.
-        if acc.count > (opts.max_faces as u64).saturating_mul(3) {
+        if acc.count > (self.opts.max_faces as u64).saturating_mul(3) {
             return Err(MeshError::TooManyFaces {
                 count: acc.count / 3,
-                limit: opts.max_faces,
+                limit: self.opts.max_faces,
             });
         }
         let values = self.read(a, acc)?;
