@@ -594,6 +594,19 @@ impl Library {
         digest: &MeshDigest,
         load: &LoadOptions,
     ) -> Result<Option<ShapeId>, LibraryError> {
+        Ok(self.duplicate_among(mesh, digest, load, &[])?.0)
+    }
+
+    /// [`Library::duplicate_of`] over the candidates not in `examined`;
+    /// also returns every candidate it looked at (content never changes, so
+    /// a candidate that did not match never will).
+    fn duplicate_among(
+        &self,
+        mesh: &Mesh,
+        digest: &MeshDigest,
+        load: &LoadOptions,
+        examined: &[ShapeId],
+    ) -> Result<(Option<ShapeId>, Vec<ShapeId>), LibraryError> {
         let mut candidates = self
             .digests
             .lock()
@@ -601,8 +614,11 @@ impl Library {
             .get(&digest.key())
             .cloned()
             .unwrap_or_default();
+        candidates.retain(|id| !examined.contains(id));
         candidates.sort_unstable();
+        let mut looked = examined.to_vec();
         for id in candidates {
+            looked.push(id);
             let Some(record) = self.store.shape(id)? else {
                 continue;
             };
@@ -615,7 +631,7 @@ impl Library {
                 None
             };
             let Some(bytes) = upload else {
-                return Ok(Some(id));
+                return Ok((Some(id), looked));
             };
             let input = Input {
                 bytes: &bytes,
@@ -625,11 +641,11 @@ impl Library {
             };
             if let Ok(stored) = heatseek_mesh::load(&input, load) {
                 if same_content(mesh, &stored.mesh, DUPLICATE_TOLERANCE) {
-                    return Ok(Some(id));
+                    return Ok((Some(id), looked));
                 }
             }
         }
-        Ok(None)
+        Ok((None, looked))
     }
 
     /// Stores the result of an ingest task and adds it to the indexes. The
@@ -637,11 +653,13 @@ impl Library {
     /// current at commit time, so a switch during processing cannot leave
     /// the shape under an old version.
     ///
-    /// Under the writer lock the mesh is checked against the stored shapes
-    /// ([`Library::duplicate_of`], with the load options `load`), so that
-    /// two uploads of one mesh processed at once are told apart too: the
-    /// task records the shape it repeats, and with
-    /// [`DuplicatePolicy::Skip`] it finishes without storing a shape.
+    /// The mesh is checked against the stored shapes
+    /// ([`Library::duplicate_of`], with the load options `load`) before the
+    /// writer lock, where a candidate's upload may be loaded, and again
+    /// under it for shapes committed in between, so that two uploads of one
+    /// mesh processed at once are told apart too: the task records the
+    /// shape it repeats, and with [`DuplicatePolicy::Skip`] it finishes
+    /// without storing a shape.
     pub fn commit(
         &self,
         task: &mut Task,
@@ -674,8 +692,14 @@ impl Library {
             Ok((v.version, processed.encode(&v.vocabulary, v.ssbof_time)?))
         };
         let early = self.vocabulary().map(|v| encode(&v)).transpose()?;
+        let (mesh, digest) = (&processed.mesh, &processed.digest);
+        let (found, examined) = self.duplicate_among(mesh, digest, load, &[])?;
         let _w = self.lock_writer();
-        task.duplicate_of = self.duplicate_of(&processed.mesh, &processed.digest, load)?;
+        task.duplicate_of = match found {
+            Some(id) if self.contains(id) => Some(id),
+            // Deleted meanwhile, or none: only shapes not yet looked at.
+            _ => self.duplicate_among(mesh, digest, load, &examined)?.0,
+        };
         if let (Some(of), DuplicatePolicy::Skip) = (task.duplicate_of, ingest.on_duplicate) {
             self.store.finish_ingest(task, None)?;
             return Ok(Committed::Skipped { duplicate_of: of });

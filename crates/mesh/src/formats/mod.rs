@@ -109,20 +109,8 @@ impl<'a> Lines<'a> {
     /// into whitespace-separated tokens.
     pub(crate) fn next_tokens(&mut self) -> Option<Vec<&'a [u8]>> {
         while !self.rest.is_empty() {
-            // Lines end in `\n`, `\r\n`, or a lone `\r` (old Mac and Rhino
-            // exports).
-            let end = self
-                .rest
-                .iter()
-                .position(|&c| c == b'\n' || c == b'\r')
-                .unwrap_or(self.rest.len());
-            let mut line = &self.rest[..end];
-            let skip = if self.rest[end..].starts_with(b"\r\n") {
-                2
-            } else {
-                1
-            };
-            self.rest = &self.rest[(end + skip).min(self.rest.len())..];
+            let (mut line, taken) = split_line(self.rest);
+            self.rest = &self.rest[taken..];
             self.line += 1;
             if let Some(hash) = line.iter().position(|&c| c == b'#') {
                 line = &line[..hash];
@@ -137,6 +125,29 @@ impl<'a> Lines<'a> {
         }
         None
     }
+}
+
+/// The first line of `rest` (without its ending) and how many bytes it
+/// takes with its ending. Lines end in `\n`, `\r\n`, or a lone `\r` (old
+/// Mac and Rhino exports); the last may have no ending, and then the two
+/// lengths are equal.
+pub(crate) fn split_line(rest: &[u8]) -> (&[u8], usize) {
+    match rest.iter().position(|&c| c == b'\n' || c == b'\r') {
+        None => (rest, rest.len()),
+        Some(end) if rest[end..].starts_with(b"\r\n") => (&rest[..end], end + 2),
+        Some(end) => (&rest[..end], end + 1),
+    }
+}
+
+/// Line breaks in `b` (as [`split_line`] counts them).
+pub(crate) fn line_breaks(mut b: &[u8]) -> usize {
+    let mut n = 0;
+    while !b.is_empty() {
+        let (line, taken) = split_line(b);
+        n += usize::from(taken > line.len());
+        b = &b[taken..];
+    }
+    n
 }
 
 pub(crate) fn parse_f64(token: &[u8]) -> Option<f64> {

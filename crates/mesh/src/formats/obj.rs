@@ -35,21 +35,12 @@ pub(crate) fn geometry_text(bytes: &[u8]) -> Result<(Vec<u8>, usize), MeshError>
     let mut skipped = 0usize;
     let mut logical = String::new();
     let mut pending_breaks = 0usize;
-    // Lines end in `\n`, `\r\n` or a lone `\r`.
     let mut rest = text.as_str();
-    let mut physical: Vec<&str> = Vec::new();
     while !rest.is_empty() {
-        let end = rest.find(['\n', '\r']).unwrap_or(rest.len());
-        physical.push(&rest[..end]);
-        let mut next = end;
-        if rest[end..].starts_with("\r\n") {
-            next += 2;
-        } else if end < rest.len() {
-            next += 1;
-        }
-        rest = &rest[next..];
-    }
-    for line in physical {
+        // Split at ASCII line endings: both pieces stay valid UTF-8.
+        let (line, taken) = super::split_line(rest.as_bytes());
+        let line = &rest[..line.len()];
+        rest = &rest[taken..];
         let trimmed = line.trim_end();
         if let Some(head) = trimmed.strip_suffix('\\') {
             logical.push_str(head);

@@ -111,19 +111,16 @@ fn parse_header(bytes: &[u8]) -> Result<Header, MeshError> {
     let mut encoding = None;
     let mut elements: Vec<Element> = Vec::new();
     loop {
-        // Lines end in `\n`, `\r\n`, or a lone `\r` (Rhino writes those).
-        let Some(len) = bytes[pos..].iter().position(|&c| c == b'\n' || c == b'\r') else {
+        // Any line ending (Rhino writes lone `\r`); a header line must have one.
+        let (line, taken) = super::split_line(&bytes[pos..]);
+        if taken == line.len() {
             return Err(MeshError::truncated(
                 F,
                 Location::Line(line_no + 1),
                 "the header has no `end_header` line",
             ));
-        };
-        let line = &bytes[pos..pos + len];
-        pos += len + 1;
-        if bytes[pos - 1] == b'\r' && bytes.get(pos) == Some(&b'\n') {
-            pos += 1;
         }
+        pos += taken;
         line_no += 1;
         let t: Vec<&[u8]> = line
             .split(|c| c.is_ascii_whitespace())
@@ -344,7 +341,7 @@ pub fn parse(bytes: &[u8], opts: &LoadOptions) -> Result<RawMesh, MeshError> {
     let mut body = Body {
         bytes,
         pos: header.body,
-        line: line_breaks(&bytes[..header.body]) + 1,
+        line: super::line_breaks(&bytes[..header.body]) + 1,
         encoding: header.encoding,
     };
     let nv = header
@@ -500,14 +497,6 @@ fn push_strip(raw: &mut RawMesh, strip: &[u32]) {
             raw.push_polygon(&[b, a, c]);
         }
     }
-}
-
-/// Line breaks in `b`: `\n`, `\r\n` and lone `\r` each count once.
-fn line_breaks(b: &[u8]) -> usize {
-    b.iter()
-        .enumerate()
-        .filter(|&(i, &c)| c == b'\n' || (c == b'\r' && b.get(i + 1) != Some(&b'\n')))
-        .count()
 }
 
 fn skip_list(body: &mut Body<'_>, count: Scalar, item: Scalar) -> Result<(), MeshError> {

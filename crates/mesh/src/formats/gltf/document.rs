@@ -38,9 +38,8 @@ pub(super) struct Document {
 #[derive(Debug, Default, Deserialize)]
 #[serde(default)]
 pub(super) struct Asset {
-    pub version: Option<String>,
-    #[serde(rename = "minVersion")]
-    pub min_version: Option<String>,
+    /// A string by the spec; some 1.0 exporters wrote a number.
+    pub version: Option<Value>,
 }
 
 #[derive(Debug, Default, Deserialize)]
@@ -179,16 +178,25 @@ pub(super) fn parse_document(format: Format, bytes: &[u8]) -> Result<Parsed<'_>,
         (bytes, None)
     };
     let json = json.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(json);
-    check_version(format, json)?;
     let mut de = serde_json::Deserializer::from_slice(json);
-    let doc: Document = serde_path_to_error::deserialize(&mut de)
-        .map_err(|e| json_error(format, e.path().to_string(), e.inner()))?;
-    Ok(Parsed { doc, bin })
+    match serde_path_to_error::deserialize::<_, Document>(&mut de) {
+        Ok(doc) => {
+            let version = doc.asset.as_ref().and_then(|a| a.version.clone());
+            check_version(format, version)?;
+            Ok(Parsed { doc, bin })
+        }
+        // glTF 1.0 keeps objects keyed by id where 2.0 has arrays, so it
+        // usually fails here: say which version it is rather than where
+        // the type error was (one more parse, only for a refused file).
+        Err(e) => {
+            check_version(format, probe_version(json))?;
+            Err(json_error(format, e.path().to_string(), e.inner()))
+        }
+    }
 }
 
-/// glTF 1.0 has another document layout (objects keyed by id instead of
-/// arrays); say so instead of a type error deep inside it.
-fn check_version(format: Format, json: &[u8]) -> Result<(), MeshError> {
+/// The `asset.version` of a document that does not deserialize as 2.0.
+fn probe_version(json: &[u8]) -> Option<Value> {
     #[derive(Deserialize)]
     struct Probe {
         asset: Option<ProbeAsset>,
@@ -197,9 +205,13 @@ fn check_version(format: Format, json: &[u8]) -> Result<(), MeshError> {
     struct ProbeAsset {
         version: Option<Value>,
     }
-    let probe: Probe =
-        serde_json::from_slice(json).map_err(|e| json_error(format, "".into(), &e))?;
-    let version = probe.asset.and_then(|a| a.version).map(|v| match v {
+    serde_json::from_slice::<Probe>(json).ok()?.asset?.version
+}
+
+/// glTF 1.0 has another document layout (objects keyed by id instead of
+/// arrays); say so instead of a type error deep inside it.
+fn check_version(format: Format, version: Option<Value>) -> Result<(), MeshError> {
+    let version = version.map(|v| match v {
         Value::String(s) => s,
         other => other.to_string(),
     });
@@ -220,7 +232,12 @@ fn json_error(format: Format, path: String, e: &serde_json::Error) -> MeshError 
     } else {
         (None, None)
     };
-    let path = if path == "." { String::new() } else { path };
+    // A syntax error is a place in the text, not a value: no path.
+    let path = if path == "." || e.is_syntax() || e.is_eof() {
+        String::new()
+    } else {
+        path
+    };
     let at = Location::Json { path, line, column };
     // serde_json appends " at line L column C" to its messages; the location
     // says it once.

@@ -20,7 +20,7 @@ pub(super) const EXTENSION: &str = "KHR_draco_mesh_compression";
 /// - `indices`    #T·3 corner indices into the positions
 pub(super) struct Decoded {
     pub positions: Vec<f64>,
-    pub indices: Vec<u32>,
+    pub indices: std::rc::Rc<Vec<u32>>,
 }
 
 /// Decodes `bytes`, taking the attribute whose Draco unique id is
@@ -84,7 +84,10 @@ pub(super) fn decode(
             indices.push(corner.0);
         }
     }
-    Ok(Decoded { positions, indices })
+    Ok(Decoded {
+        positions,
+        indices: std::rc::Rc::new(indices),
+    })
 }
 
 fn decoded_bytes_limit(opts: &LoadOptions) -> u64 {

@@ -24,7 +24,6 @@
 
 use std::collections::HashMap;
 use std::path::Path;
-use std::rc::Rc;
 
 use crate::{Format, LoadOptions, Location, MeshError, RawMesh};
 
@@ -329,7 +328,7 @@ impl Walk<'_> {
             (
                 base,
                 decoded.positions.len() / 3,
-                Some(Rc::new(decoded.indices)),
+                Some(decoded.indices.clone()),
             )
         } else {
             let Some(&pos) = prim.attributes.get("POSITION") else {

@@ -34,6 +34,9 @@ pub(super) struct Reader<'a> {
     decoded_bytes: u64,
     accessors: HashMap<u64, Rc<Values>>,
     index_lists: HashMap<u64, Rc<Vec<u32>>>,
+    /// Draco streams by (buffer view, POSITION id): an instanced mesh is
+    /// decoded once.
+    draco: HashMap<(u64, u64), Rc<draco::Decoded>>,
 }
 
 impl<'a> Reader<'a> {
@@ -57,6 +60,7 @@ impl<'a> Reader<'a> {
             decoded_bytes: 0,
             accessors: HashMap::new(),
             index_lists: HashMap::new(),
+            draco: HashMap::new(),
         }
     }
 
@@ -332,8 +336,8 @@ impl<'a> Reader<'a> {
     }
 
     /// Decodes the Draco stream of a primitive's
-    /// `KHR_draco_mesh_compression` extension (`ext`, at `path`).
-    pub fn draco(&mut self, ext: &Value, path: &str) -> Result<draco::Decoded, MeshError> {
+    /// `KHR_draco_mesh_compression` extension (`ext`, at `path`); cached.
+    pub fn draco(&mut self, ext: &Value, path: &str) -> Result<Rc<draco::Decoded>, MeshError> {
         let Some(view) = ext.get("bufferView").and_then(Value::as_u64) else {
             return Err(self.malformed(format!("{path}.bufferView"), "missing or not an index"));
         };
@@ -347,8 +351,19 @@ impl<'a> Reader<'a> {
                 "the Draco extension names no POSITION attribute",
             ));
         };
+        if let Some(d) = self.draco.get(&(view, position)) {
+            return Ok(d.clone());
+        }
         self.ensure_view(view, &format!("{path}.bufferView"))?;
         let bytes = self.view_bytes(view);
-        draco::decode(self.format, bytes, position, self.opts, path)
+        let decoded = Rc::new(draco::decode(
+            self.format,
+            bytes,
+            position,
+            self.opts,
+            path,
+        )?);
+        self.draco.insert((view, position), decoded.clone());
+        Ok(decoded)
     }
 }
