@@ -146,7 +146,10 @@ mod tests {
         assert_eq!(store.schema_version().unwrap(), SCHEMA_VERSION);
         assert_eq!(store.shape_count().unwrap(), 3);
         for id in 1..=3 {
-            assert_eq!(store.shape(id).unwrap().unwrap(), record(id));
+            // later schemas' fields as their migrations set them
+            let mut want = record(id);
+            want.eigen_attempts = 0;
+            assert_eq!(store.shape(id).unwrap().unwrap(), want);
             assert_eq!(store.summary(id).unwrap().unwrap(), summary(id));
         }
         assert_eq!(store.encoding(5, 1).unwrap().unwrap(), encoding(1, 8));

@@ -63,6 +63,9 @@ impl V2ShapeRecord {
             spectrum: self.spectrum,
             shape_dna: self.shape_dna,
             digest,
+            // fields of later schemas: what 0003 gives a schema-3 record
+            resolution: None,
+            eigen_attempts: 0,
         }
     }
 }
@@ -320,6 +323,7 @@ mod tests {
         want.file_name = Some("sphere.off".into());
         want.format = "off".into();
         want.digest = s1.digest.clone();
+        want.eigen_attempts = 0;
         assert_eq!(s1, want, "every other field as it was");
         assert_eq!(
             store.shape(2).unwrap().unwrap().digest,

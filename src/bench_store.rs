@@ -386,6 +386,8 @@ fn synthesize(
             created_ms: heatseek_store::now_ms(),
             collection: None,
             digest: None,
+            resolution: None,
+            eigen_attempts: 1,
             stats: MeshStats {
                 vertices: 50_000,
                 faces: 100_000,

@@ -43,11 +43,17 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         let m = metrics.clone();
         Arc::new(move |t: &heatseek_store::Task| m.observe_task(t)) as heatseek_ingest::Listener
     };
-    let worker = Arc::new(Worker::start(
+    let memory = heatseek_ingest::MemoryBudget::new(config.server.budget_bytes());
+    tracing::info!(
+        memory_budget_mib = memory.total() >> 20,
+        "memory budget of model-loading jobs"
+    );
+    let worker = Arc::new(Worker::start_with_budget(
         library.clone(),
         config.mesh.clone(),
         config.worker.clone(),
         Some(listener),
+        Some(memory.clone()),
     )?);
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
@@ -59,6 +65,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         mesh: config.mesh.clone(),
         metrics,
         auto_train_after: config.worker.auto_train_after,
+        memory,
     };
     runtime.block_on(serve(
         service,

@@ -160,6 +160,7 @@ fn upload_retrain_search_delete_and_restart() {
             stages,
             [
                 "load",
+                "resolution",
                 "laplacian",
                 "eigen",
                 "signature",
@@ -371,9 +372,13 @@ fn upload_retrain_search_delete_and_restart() {
         "application/octet-stream",
     );
     assert_eq!(status, 200, "{posted}");
-    assert_eq!(
-        posted["vertices"].as_array().unwrap().len() / 3,
-        queries[0].1.vertices.len()
+    // with a signature, the view is the working mesh it was computed on
+    let shown = posted["vertices"].as_array().unwrap().len() / 3;
+    assert_eq!(shown, posted["hks"].as_array().unwrap().len());
+    let query_vertices = queries[0].1.vertices.len();
+    assert!(
+        query_vertices > 4000 && shown <= 4000 && shown > 3000,
+        "{query_vertices} vertices shown as {shown}"
     );
     assert_eq!(posted["t"], posted["times"][0]);
     let a = get(&server.url(&format!("/shapes/{capsule_id}/mesh?hks_t=-3")));
@@ -592,16 +597,17 @@ fn bad_input_gets_its_status_and_json_error_and_loses_nothing() {
             String::from_utf8_lossy(&s.bytes)
         );
     }
-    // A mesh too coarse for the spectrum.
+    // A mesh of 42 vertices, once refused as too coarse for the spectrum,
+    // is refined to the working resolution and searched like any other.
     let coarse = write::off(&icosphere(1.0, 1));
     let a = call(
         "POST",
-        &server.url("/shapes?name=coarse.off"),
+        &server.url("/search?method=shapedna&k=1&name=coarse.off"),
         Some((&coarse, "application/octet-stream")),
-        &admin,
+        &reader,
     );
-    assert_eq!(a.status, 422);
-    assert_eq!(a.error_code(), "mesh_too_small");
+    assert_eq!(a.status, 200, "{}", String::from_utf8_lossy(&a.bytes));
+    assert_eq!(a.json()["matches"][0]["id"], good_id);
     // Unknown formats: by parameter and by content type.
     let a = call(
         "POST",

@@ -9,18 +9,21 @@
 //!   delete, the atomic vocabulary switch);
 //! - [`Worker`]: threads that run the persisted task queue.
 
+pub mod admission;
 pub mod library;
 pub mod pipeline;
 pub mod ranking;
 pub mod thumbnail;
 pub mod worker;
 
+pub use admission::{estimate_job_bytes, job_estimate, spectral_bytes, MemoryBudget, Reservation};
 pub use library::{
     Committed, Library, LibraryError, LibraryStats, Match, Method, QueryVectors, SearchResult,
     DUPLICATE_TOLERANCE,
 };
 pub use pipeline::{
-    check_size, load_model, process, process_loaded, reencode, Loaded, PipelineParams, Processed,
+    check_model, check_size, load_model, process, process_loaded, reencode, solve_verified, Loaded,
+    PipelineParams, Processed, EIGEN_RETRIES, EIGEN_UNVERIFIED,
 };
 pub use ranking::{BagNormalization, RankingParams};
 pub use worker::{Listener, Worker, WorkerConfig};
@@ -37,6 +40,11 @@ pub enum PipelineError {
     TooSmall { vertices: usize, need: usize },
     #[error("eigen solve failed: {0}")]
     Spectral(#[from] heatseek_spectral::SpectralError),
+    #[error(
+        "the eigen solve could not be verified after every retry ({0}); \
+         the shape was not stored"
+    )]
+    Unverified(String),
     #[error("descriptor: {0}")]
     Descriptor(#[from] heatseek_descriptor::DescriptorError),
 }
@@ -48,6 +56,7 @@ impl PipelineError {
             PipelineError::Mesh(e) => e.code(),
             PipelineError::TooSmall { .. } => "mesh_too_small",
             PipelineError::Spectral(_) => "eigen_failed",
+            PipelineError::Unverified(_) => "eigen_unverified",
             PipelineError::Descriptor(_) => "descriptor_failed",
         }
     }
@@ -56,7 +65,9 @@ impl PipelineError {
     pub fn is_input_error(&self) -> bool {
         match self {
             PipelineError::Mesh(e) => e.code() != "io_error",
-            PipelineError::TooSmall { .. } | PipelineError::Spectral(_) => true,
+            PipelineError::TooSmall { .. }
+            | PipelineError::Spectral(_)
+            | PipelineError::Unverified(_) => true,
             PipelineError::Descriptor(_) => true,
         }
     }

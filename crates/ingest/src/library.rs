@@ -513,8 +513,12 @@ impl Library {
         } else {
             0
         };
+        let want = k
+            .saturating_add(exclude.is_some() as usize)
+            .min(index.len());
+        let direct = index.search_with(vector, want, filter, &SearchParams::default())?;
         let expanded;
-        let vector = if expansion > 0 && k > 0 {
+        let expanded_vector = if expansion > 0 && k > 0 {
             let want = expansion
                 .saturating_add(exclude.is_some() as usize)
                 .min(index.len());
@@ -526,14 +530,38 @@ impl Library {
                 .filter_map(|h| index.get(h.id))
                 .collect();
             expanded = expand_query(vector, neighbours);
-            &expanded[..]
+            Some(&expanded[..])
         } else {
-            vector
+            None
         };
-        let want = k
-            .saturating_add(exclude.is_some() as usize)
-            .min(index.len());
-        let hits = index.search_with(vector, want, filter, &SearchParams::default())?;
+        // With expansion a shape's distance is the smaller of its distances
+        // to the query and to the expanded query: expansion pulls in the
+        // members of the query's class that the query alone ranks low, and
+        // never pushes the query's own shape (distance 0 to the query) off
+        // rank 1, nor reports it at the expanded query's distance. The top k
+        // of the minimum lie in the union of the two top-k lists.
+        let hits = match expanded_vector {
+            None => direct,
+            Some(v) => {
+                let second = index.search_with(v, want, filter, &SearchParams::default())?;
+                let mut best: HashMap<ShapeId, f32> = HashMap::with_capacity(2 * want);
+                for h in direct.into_iter().chain(second) {
+                    let d = best.entry(h.id).or_insert(h.distance);
+                    *d = d.min(h.distance);
+                }
+                let mut hits: Vec<_> = best.into_iter().collect();
+                hits.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
+                hits.truncate(want);
+                hits.into_iter()
+                    .enumerate()
+                    .map(|(i, (id, distance))| heatseek_index::Hit {
+                        id,
+                        distance,
+                        rank: i + 1,
+                    })
+                    .collect()
+            }
+        };
         let mut matches = Vec::with_capacity(hits.len());
         for h in hits {
             if Some(h.id) == exclude {
@@ -685,6 +713,8 @@ impl Library {
             spectrum: processed.spectrum_info.clone(),
             shape_dna: processed.shape_dna.clone(),
             digest: Some(processed.digest.clone()),
+            resolution: Some(processed.resolution.clone()),
+            eigen_attempts: processed.eigen_attempts,
         };
         // Encode outside the writer lock (it costs as much as the signature),
         // then again under it only if a switch came in between.

@@ -11,11 +11,12 @@ use heatseek_descriptor::{
     Vocabulary,
 };
 use heatseek_mesh::{
-    Format, Input, LoadOptions, LoadedMesh, Mesh, MeshDigest, MeshStats, RepairReport,
+    working_mesh, Format, Input, LoadOptions, LoadedMesh, Mesh, MeshDigest, MeshStats,
+    RepairReport, ResolutionOptions, ResolutionReport,
 };
 use heatseek_spectral::{
-    solve_eigen, BoundaryCondition, EigenCount, EigenOptions, LaplaceBeltrami, LaplacianOptions,
-    MassKind,
+    solve_eigen, BoundaryCondition, EigenCount, EigenOptions, Eigenbasis, LaplaceBeltrami,
+    LaplacianOptions, MassKind, Shift, SolveReport, SpectralError,
 };
 use heatseek_store::{Encoding, SpectrumInfo, Stage};
 use serde::{Deserialize, Serialize};
@@ -31,6 +32,8 @@ pub struct PipelineParams {
     pub eigenpairs: usize,
     /// Threads of one eigen solve.
     pub threads: usize,
+    /// The vertex band of the spectral stage (`[pipeline.resolution]`).
+    pub resolution: ResolutionOptions,
     /// How the Laplace–Beltrami operator is discretized.
     pub laplacian: LaplacianParams,
     /// A0: every shape is rescaled to this total area so that the diffusion
@@ -52,8 +55,18 @@ pub struct PipelineParams {
 impl Default for PipelineParams {
     fn default() -> Self {
         PipelineParams {
-            eigenpairs: 200,
-            threads: 2,
+            // Weyl's law λ_j ≈ 4πj/A0 puts λ_130 at 0.082 for A0 = 2e4:
+            // its heat kernel term at the smallest time used (the summary's
+            // and SS-BoF's t = 256) is e^(−21) ≈ 1e-9, below the summary's
+            // tolerance; Shape DNA needs 100 after the zero eigenvalue.
+            // 200 cost 1.5× the solve time for nothing the descriptors see.
+            eigenpairs: 130,
+            // One thread per solve: the worker and the search queue run
+            // solves side by side instead (each solve is mostly small dense
+            // products that two threads barely speed up: 2.40 s against
+            // 2.50 s at 10k vertices).
+            threads: 1,
+            resolution: ResolutionOptions::default(),
             laplacian: LaplacianParams::default(),
             area: 2e4,
             signature: SignatureParams::default(),
@@ -127,8 +140,16 @@ impl LaplacianParams {
 #[derive(Debug, Clone)]
 pub struct Processed {
     pub format: Format,
-    /// The clean mesh the spectrum was computed on.
+    /// The clean mesh as loaded (the duplicate check and the thumbnail
+    /// use it; the spectrum comes from its working resolution).
     pub mesh: Mesh,
+    /// The working mesh the spectrum, the signatures and the summary were
+    /// computed on (in the model's coordinates).
+    pub working: Mesh,
+    /// What the working resolution did.
+    pub resolution: ResolutionReport,
+    /// Eigen solves it took (a retry after an unverified result counts).
+    pub eigen_attempts: u32,
     /// Its content fingerprint (duplicate detection).
     pub digest: MeshDigest,
     pub stats: MeshStats,
@@ -191,25 +212,17 @@ pub fn process_loaded(model: Loaded, params: &PipelineParams) -> Result<Processe
         digest,
         mut stages,
     } = model;
-    let need = check_size(&loaded, params)?;
-    let n = loaded.mesh.vertices.len();
     let t = Instant::now();
-    let lb = LaplaceBeltrami::assemble(
-        &loaded.mesh.vertices,
-        &loaded.mesh.faces,
-        &params.laplacian.options(),
-    )?;
+    let (work, resolution) = working_mesh(&loaded.mesh, &params.resolution);
+    stage(&mut stages, "resolution", t);
+    let n = work.vertices.len();
+    let need = check_size(n, resolution.components_after, params)?;
+    let t = Instant::now();
+    let lb = LaplaceBeltrami::assemble(&work.vertices, &work.faces, &params.laplacian.options())?;
     stage(&mut stages, "laplacian", t);
     let t = Instant::now();
     let k = params.eigenpairs.min(n - 1).max(need);
-    let (basis, report) = solve_eigen(
-        &lb,
-        &EigenOptions {
-            count: EigenCount::Fixed(k),
-            threads: params.threads.max(1),
-            ..EigenOptions::default()
-        },
-    )?;
+    let (basis, report, eigen_attempts) = solve_verified(&lb, k, params.threads)?;
     stage(&mut stages, "eigen", t);
 
     let t = Instant::now();
@@ -240,6 +253,9 @@ pub fn process_loaded(model: Loaded, params: &PipelineParams) -> Result<Processe
     Ok(Processed {
         format: loaded.format,
         mesh: loaded.mesh,
+        working: work,
+        resolution,
+        eigen_attempts,
         digest,
         stats: loaded.stats,
         repair: loaded.report,
@@ -258,26 +274,137 @@ pub fn process_loaded(model: Loaded, params: &PipelineParams) -> Result<Processe
     })
 }
 
-/// Refuses a mesh too coarse for the pipeline; returns the fewest
+/// Refuses a working mesh too coarse for the pipeline; returns the fewest
 /// eigenpairs it needs. Shape DNA needs `shape_dna` eigenvalues after one
 /// zero eigenvalue per component, so a mesh with fewer vertices than that
-/// cannot give a meaningful spectrum.
+/// cannot give a meaningful spectrum (with the default band every mesh is
+/// refined far above this first).
+///
+/// Inputs: the working mesh's vertex and component counts.
 pub fn check_size(
-    loaded: &heatseek_mesh::LoadedMesh,
+    vertices: usize,
+    components: usize,
     params: &PipelineParams,
 ) -> Result<usize, PipelineError> {
-    let n = loaded.mesh.vertices.len();
-    let need = params.shape_dna + loaded.stats.components + 1;
-    if n < need {
-        return Err(PipelineError::TooSmall { vertices: n, need });
+    let need = params.shape_dna + components + 1;
+    if vertices < need {
+        return Err(PipelineError::TooSmall { vertices, need });
     }
     Ok(need)
 }
 
+/// Whether a loaded model will be large enough for the pipeline once at its
+/// working resolution (what an upload is checked for before it is
+/// acknowledged). Cheap: the working mesh is built only for a mesh that is
+/// too small as it is.
+pub fn check_model(loaded: &LoadedMesh, params: &PipelineParams) -> Result<(), PipelineError> {
+    let (n, c) = (loaded.mesh.vertices.len(), loaded.stats.components);
+    if check_size(n, c, params).is_ok() {
+        return Ok(());
+    }
+    let (work, r) = working_mesh(&loaded.mesh, &params.resolution);
+    check_size(work.vertices.len(), r.components_after, params).map(|_| ())
+}
+
+/// Retries of eigen solves (see [`solve_verified`]).
+pub static EIGEN_RETRIES: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+/// Eigenproblems that stayed unverified after every retry (their task
+/// failed with `eigen_unverified`).
+pub static EIGEN_UNVERIFIED: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+/// The k smallest eigenpairs, verified, or an error: never an unverified
+/// spectrum in silence.
+///
+/// A failed or unverified solve (inertia count, residual above 1e-8,
+/// orthonormality) is retried on one thread with another start block, a
+/// shift farther below the spectrum and twice the restarts, then, for
+/// problems of up to 3,000 unknowns, by the dense solver. Each retry is
+/// logged and counted ([`EIGEN_RETRIES`], exported by `/metrics`). Output:
+/// the basis, the report of the verified solve and the number of solves.
+pub fn solve_verified(
+    lb: &LaplaceBeltrami,
+    k: usize,
+    threads: usize,
+) -> Result<(Eigenbasis, SolveReport, u32), PipelineError> {
+    use std::sync::atomic::Ordering::Relaxed;
+    let base = EigenOptions {
+        count: EigenCount::Fixed(k),
+        threads: threads.max(1),
+        ..EigenOptions::default()
+    };
+    let area: f64 = lb.mass.iter().sum();
+    let attempts = [
+        base.clone(),
+        EigenOptions {
+            threads: 1,
+            seed: base.seed.wrapping_add(7919),
+            // −2π/A by default; −20π/A puts σ farther from λ_0 = 0 (a
+            // better conditioned factor when near-zero eigenvalues cluster)
+            shift: Shift::Fixed(-20.0 * std::f64::consts::PI / area.max(f64::MIN_POSITIVE)),
+            max_restarts: 2 * base.max_restarts,
+            ..base.clone()
+        },
+        EigenOptions {
+            threads: 1,
+            method: heatseek_spectral::Method::Dense,
+            ..base.clone()
+        },
+    ];
+    let n = lb.active.len();
+    let mut last: Option<String> = None;
+    for (i, opts) in attempts.iter().enumerate() {
+        if matches!(opts.method, heatseek_spectral::Method::Dense) && n > 3000 {
+            continue;
+        }
+        if i > 0 {
+            EIGEN_RETRIES.fetch_add(1, Relaxed);
+            tracing::warn!(
+                attempt = i + 1,
+                vertices = n,
+                k,
+                previous = last.as_deref().unwrap_or(""),
+                "eigen solve not verified, retrying"
+            );
+        }
+        match solve_eigen(lb, opts) {
+            Ok((basis, report)) if report.verified => {
+                return Ok((basis, report, i as u32 + 1));
+            }
+            Ok((_, report)) => {
+                last = Some(format!(
+                    "residual {:.1e}, orthonormality {:.1e}, {} eigenvalues below τ by inertia, {} computed",
+                    report.residual,
+                    report.orthonormality,
+                    report.inertia_below,
+                    report.computed_below
+                ));
+            }
+            Err(e @ (SpectralError::NoConvergence(_) | SpectralError::Verification(_))) => {
+                last = Some(e.to_string());
+            }
+            Err(e) => return Err(e.into()),
+        }
+    }
+    EIGEN_UNVERIFIED.fetch_add(1, Relaxed);
+    let reason = last.unwrap_or_default();
+    tracing::error!(vertices = n, k, reason = %reason, "eigen solve could not be verified");
+    Err(PipelineError::Unverified(reason))
+}
+
 impl Processed {
-    /// BoF and SS-BoF under `vocabulary`, exactly (through the full
-    /// eigenbasis, not the summary), at diffusion time `t`.
+    /// BoF and SS-BoF under `vocabulary` at diffusion time `t`, through the
+    /// shape's summary: the way every stored shape is encoded, at ingest and
+    /// after every retrain, so that a query and the library vector of the
+    /// same mesh are the same computation on the same numbers (an exact
+    /// query against summary-encoded library vectors differed by 6–9% with
+    /// hard words, enough to rank another shape first).
     pub fn encode(&self, vocabulary: &Vocabulary, t: f64) -> Result<Encoding, PipelineError> {
+        reencode(&self.summary, vocabulary, t)
+    }
+
+    /// BoF and SS-BoF through the full eigenbasis (eq. 6 and 8 as written),
+    /// what the summary approximates; for measuring that approximation.
+    pub fn encode_exact(&self, vocabulary: &Vocabulary, t: f64) -> Result<Encoding, PipelineError> {
         let (bof, ssbof) = encode(&self.spectrum, &self.descriptors, vocabulary, t)?;
         Ok(to_encoding(&bof.0, &ssbof.packed))
     }

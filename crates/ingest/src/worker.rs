@@ -18,6 +18,7 @@ use heatseek_store::{
 };
 use serde::{Deserialize, Serialize};
 
+use crate::admission::{job_estimate, MemoryBudget};
 use crate::library::{Committed, Library, LibraryError};
 use crate::pipeline::{load_model, process_loaded, Processed};
 
@@ -68,6 +69,9 @@ struct Inner {
     retrain_pending: AtomicBool,
     finished: AtomicUsize,
     listener: Option<Listener>,
+    /// The process's memory budget (see [`crate::admission`]): each ingest
+    /// task reserves its estimate before it loads the model.
+    budget: Option<Arc<MemoryBudget>>,
 }
 
 /// Background threads processing the task queue.
@@ -83,6 +87,18 @@ impl Worker {
         mesh: LoadOptions,
         config: WorkerConfig,
         listener: Option<Listener>,
+    ) -> Result<Worker, LibraryError> {
+        Self::start_with_budget(library, mesh, config, listener, None)
+    }
+
+    /// [`Worker::start`] with the memory budget its tasks reserve from
+    /// (shared with the server's searches).
+    pub fn start_with_budget(
+        library: Arc<Library>,
+        mesh: LoadOptions,
+        config: WorkerConfig,
+        listener: Option<Listener>,
+        budget: Option<Arc<MemoryBudget>>,
     ) -> Result<Worker, LibraryError> {
         let store = library.store().clone();
         let mut queue = VecDeque::new();
@@ -107,6 +123,7 @@ impl Worker {
             retrain_pending: AtomicBool::new(retrain_pending),
             finished: AtomicUsize::new(0),
             listener,
+            budget,
         });
         let threads = (0..config.threads.max(1))
             .map(|i| {
@@ -283,6 +300,10 @@ impl Inner {
                             format,
                             folder: None,
                         };
+                        // reserve before loading: a task waits for memory
+                        // as long as it takes (others free it as they end)
+                        let want = job_estimate(bytes.len(), self.library.params());
+                        let _memory = self.budget.as_ref().map(|b| b.acquire(want, Duration::MAX));
                         let model = load_model(&input, &self.mesh)?;
                         if ingest.on_duplicate == DuplicatePolicy::Skip {
                             let of = self.library.duplicate_of(

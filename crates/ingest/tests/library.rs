@@ -402,8 +402,9 @@ fn ranking_compares_normalized_bags_and_expands_the_query() {
     }
     drop(hellinger);
 
-    // With expansion: the second pass ranks by the distance to the mean of
-    // the query and its 2 nearest others (never the query itself).
+    // With expansion: each shape is ranked by the smaller of its distances
+    // to the query and to the mean of the query and its 2 nearest others
+    // (never the query itself).
     let expanded = reopen(RankingParams {
         bag_normalization: BagNormalization::Hellinger,
         query_expansion: 2,
@@ -420,10 +421,15 @@ fn ranking_compares_normalized_bags_and_expands_the_query() {
     let second = expanded.similar(q, Method::Bof, 8, None).unwrap();
     assert_eq!(second.matches.len(), 8);
     assert!(second.matches.iter().all(|m| m.id != q));
+    let mut closer_to_mean = 0;
     for m in &second.matches {
-        let d = l1(&mean, &root(&stored(m.id).bof));
+        let to_mean = l1(&mean, &root(&stored(m.id).bof));
+        let to_query = l1(&root(&stored(q).bof), &root(&stored(m.id).bof));
+        let d = to_mean.min(to_query);
         assert!((m.distance - d).abs() < 1e-4, "{} vs {d}", m.distance);
+        closer_to_mean += (to_mean < to_query) as usize;
     }
+    assert!(closer_to_mean > 0, "the expansion changed no distance");
     assert!(second
         .matches
         .windows(2)

@@ -33,6 +33,7 @@ pub mod formats;
 mod load;
 mod mesh;
 pub mod repair;
+pub mod resolution;
 pub mod shapes;
 #[doc(hidden)]
 pub mod testdata;
@@ -46,4 +47,5 @@ pub use formats::gltf::embed_external_buffers;
 pub use load::{load, load_path, Input, LoadOptions, LoadedMesh};
 pub use mesh::{Mesh, RawMesh};
 pub use repair::RepairReport;
+pub use resolution::{working_mesh, ResolutionOptions, ResolutionReport};
 pub use topology::MeshStats;

@@ -13,8 +13,12 @@ pub struct ServerConfig {
     /// Searches by model (each loads the mesh and solves its eigenproblem)
     /// and upload checks running at once; more wait up to `queue_wait_ms`.
     pub max_concurrent_searches: usize,
-    /// How long a request waits for a compute slot before 503.
+    /// How long a request waits for a compute slot (and memory) before 503.
     pub queue_wait_ms: u64,
+    /// Bytes that model-loading jobs (searches by model, upload checks,
+    /// ingest tasks) may reserve together, by their estimates; more wait.
+    /// 0: a quarter of the machine's memory.
+    pub memory_budget: u64,
     /// Ingest tasks waiting before uploads are refused with 429.
     pub max_queue: usize,
     /// Longest a search by model or a `wait=true` may take, in seconds.
@@ -37,11 +41,33 @@ impl Default for ServerConfig {
             max_body_bytes: 256 << 20,
             max_concurrent_searches: 2,
             queue_wait_ms: 10_000,
+            memory_budget: 0,
             max_queue: 10_000,
             request_timeout_s: 300,
             admin_key: None,
             read_key: None,
             max_page: 1000,
         }
+    }
+}
+
+impl ServerConfig {
+    /// The memory budget in bytes: `memory_budget`, or a quarter of the
+    /// machine's memory (`MemTotal` of /proc/meminfo; 2 GiB where that
+    /// cannot be read).
+    pub fn budget_bytes(&self) -> u64 {
+        if self.memory_budget > 0 {
+            return self.memory_budget;
+        }
+        let total = std::fs::read_to_string("/proc/meminfo")
+            .ok()
+            .and_then(|s| {
+                s.lines()
+                    .find(|l| l.starts_with("MemTotal:"))
+                    .and_then(|l| l.split_whitespace().nth(1))
+                    .and_then(|kb| kb.parse::<u64>().ok())
+            })
+            .map(|kb| kb * 1024);
+        total.map_or(2 << 30, |t| t / 4)
     }
 }

@@ -272,6 +272,8 @@ pub struct Service {
     pub mesh: LoadOptions,
     pub metrics: Arc<Metrics>,
     pub auto_train_after: usize,
+    /// The memory budget shared with the worker ([`ServerConfig::budget_bytes`]).
+    pub memory: Arc<heatseek_ingest::MemoryBudget>,
 }
 
 /// The address to listen on: the configured one, or its loopback twin when
@@ -322,6 +324,7 @@ pub async fn serve(
         config: service.config,
         metrics: service.metrics,
         auto_train_after: service.auto_train_after,
+        memory: service.memory,
     });
     axum::serve(listener, app(state))
         .with_graceful_shutdown(shutdown)

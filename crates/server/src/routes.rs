@@ -9,7 +9,7 @@ use axum::http::request::Parts;
 use axum::http::{header, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
-use heatseek_ingest::{check_size, process, LibraryError, Method};
+use heatseek_ingest::{check_model, process, LibraryError, Method};
 use heatseek_mesh::Input;
 use heatseek_store::{DuplicatePolicy, NewUpload, RetrainTask, TaskStatus};
 use serde::de::DeserializeOwned;
@@ -169,8 +169,9 @@ pub async fn upload(
     // Refuse unusable models now, with the loader's reason, rather than
     // acknowledge them and fail their task later.
     let (mesh, params) = (s.mesh.clone(), s.library.params().clone());
+    let upload_bytes = models.iter().map(|m| m.bytes.len()).max().unwrap_or(0);
     let models = s
-        .compute(move || {
+        .compute(upload_bytes, move || {
             for m in &models {
                 let input = Input {
                     bytes: &m.bytes,
@@ -179,7 +180,7 @@ pub async fn upload(
                     folder: None,
                 };
                 let loaded = heatseek_mesh::load(&input, &mesh)?;
-                check_size(&loaded, &params)?;
+                check_model(&loaded, &params)?;
             }
             Ok(models)
         })
@@ -400,8 +401,9 @@ pub async fn search(
     let k = p.k.unwrap_or(10);
     let (library, mesh) = (s.library.clone(), s.mesh.clone());
     let collection = p.collection.clone();
+    let upload_bytes = model.bytes.len();
     let (result, query) = s
-        .compute(move || {
+        .compute(upload_bytes, move || {
             let input = Input {
                 bytes: &model.bytes,
                 name: model.file_name.as_deref(),

@@ -3,7 +3,7 @@
 use std::sync::Arc;
 use std::time::Duration;
 
-use heatseek_ingest::{Library, Worker};
+use heatseek_ingest::{job_estimate, Library, MemoryBudget, Worker};
 use heatseek_mesh::LoadOptions;
 use heatseek_store::Store;
 use tokio::sync::{OwnedSemaphorePermit, Semaphore};
@@ -25,6 +25,9 @@ pub struct AppState {
     pub metrics: Arc<Metrics>,
     /// Shapes after which the worker trains the first vocabulary (0: never).
     pub auto_train_after: usize,
+    /// Memory every model-loading job reserves from (shared with the
+    /// worker, see `heatseek_ingest::admission`).
+    pub memory: Arc<MemoryBudget>,
 }
 
 pub type SharedState = Arc<AppState>;
@@ -75,15 +78,34 @@ impl AppState {
         .map_err(|e| ApiError::internal(format!("the search failed: {e}")))?
     }
 
-    /// Runs CPU-heavy work on the blocking pool, holding a compute slot,
-    /// bounded by the request timeout.
+    /// Runs CPU-heavy work on models of `upload_bytes` bytes in all on the
+    /// blocking pool, holding a compute slot and the job's memory estimate
+    /// (both waited for at most `queue_wait_ms`, then 503 with
+    /// `Retry-After`), bounded by the request timeout.
     pub async fn compute<T: Send + 'static>(
         &self,
+        upload_bytes: usize,
         f: impl FnOnce() -> Result<T, ApiError> + Send + 'static,
     ) -> Result<T, ApiError> {
         let permit = self.compute_slot().await?;
+        let want = job_estimate(upload_bytes, self.library.params());
+        let (memory, wait) = (
+            self.memory.clone(),
+            Duration::from_millis(self.config.queue_wait_ms),
+        );
         let job = tokio::task::spawn_blocking(move || {
             let _permit = permit;
+            let Some(_reserved) = memory.acquire(want, wait) else {
+                return Err(ApiError::busy(
+                    axum::http::StatusCode::SERVICE_UNAVAILABLE,
+                    "memory_budget_full",
+                    format!(
+                        "the model needs about {} MiB and the memory budget ({} MiB) is in use; retry later",
+                        want.min(memory.total()) >> 20,
+                        memory.total() >> 20
+                    ),
+                ));
+            };
             f()
         });
         match tokio::time::timeout(Duration::from_secs(self.config.request_timeout_s), job).await {

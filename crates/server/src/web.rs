@@ -110,8 +110,9 @@ pub async fn thumbnail(State(s): State<SharedState>, Id(id): Id) -> Result<Respo
         return Ok(png(p));
     }
     let (mesh, size) = (s.mesh.clone(), s.library.params().thumbnail_size.max(64));
+    let upload_bytes = stored_upload_bytes(&s, id).await?;
     let bytes = s
-        .compute(move || {
+        .compute(upload_bytes, move || {
             let (bytes, r) = stored_model(store.as_ref(), id)?;
             let loaded = heatseek_mesh::load(
                 &Input {
@@ -191,7 +192,8 @@ fn mesh_json(
             let sp = &p.spectrum;
             let k = sp.eigenvalues.len();
             let weights: Vec<f64> = sp.eigenvalues.iter().map(|l| (-l * t).exp()).collect();
-            Some(
+            Some((
+                p.working,
                 (0..sp.len())
                     .map(|x| {
                         (0..k)
@@ -199,16 +201,22 @@ fn mesh_json(
                             .sum::<f64>()
                     })
                     .collect::<Vec<f64>>(),
-            )
+            ))
         }
     };
-    let vertices: Vec<f32> = loaded
-        .mesh
+    // With a signature the view is the working mesh the signature lives on
+    // (simplified or refined, in the model's coordinates); without, the
+    // model as loaded.
+    let (shown, hks) = match hks {
+        Some((working, h)) => (working, Some(h)),
+        None => (loaded.mesh, None),
+    };
+    let vertices: Vec<f32> = shown
         .vertices
         .iter()
         .flat_map(|p| p.map(|c| c as f32))
         .collect();
-    let faces: Vec<u32> = loaded.mesh.faces.iter().flatten().copied().collect();
+    let faces: Vec<u32> = shown.faces.iter().flatten().copied().collect();
     Ok(json!({"vertices": vertices, "faces": faces, "hks": hks, "t": t, "times": times}))
 }
 
@@ -224,8 +232,9 @@ pub async fn shape_mesh(
 ) -> Result<Json<Value>, ApiError> {
     let store = s.store().clone();
     let (mesh, params) = (s.mesh.clone(), s.library.params().clone());
+    let upload_bytes = stored_upload_bytes(&s, id).await?;
     let v = s
-        .compute(move || {
+        .compute(upload_bytes, move || {
             let (bytes, r) = stored_model(store.as_ref(), id)?;
             let input = Input {
                 bytes: &bytes,
@@ -269,8 +278,9 @@ pub async fn posted_mesh(
     }
     let m = list.remove(0);
     let (mesh, params) = (s.mesh.clone(), s.library.params().clone());
+    let upload_bytes = m.bytes.len();
     let v = s
-        .compute(move || {
+        .compute(upload_bytes, move || {
             let input = Input {
                 bytes: &m.bytes,
                 name: m.file_name.as_deref(),
@@ -281,4 +291,13 @@ pub async fn posted_mesh(
         })
         .await?;
     Ok(Json(v))
+}
+
+/// The stored upload's size (for the memory estimate), 0 when unknown.
+async fn stored_upload_bytes(s: &SharedState, id: u64) -> Result<usize, ApiError> {
+    let store = s.store().clone();
+    let r = tokio::task::spawn_blocking(move || store.shape(id))
+        .await
+        .map_err(|e| ApiError::internal(e.to_string()))??;
+    Ok(r.map_or(0, |r| r.upload_bytes as usize))
 }

@@ -85,8 +85,8 @@ pub struct EigenOptions {
     pub max_restarts: usize,
     /// seed of the (deterministic) start block
     pub seed: u64,
-    /// spectrum slices (0 = automatic: 2 with two or more threads when
-    /// k ≥ 100 and n ≥ 5000, else 1). With S > 1 the interval [0, c]
+    /// spectrum slices (0 = automatic: one shift, see `solve_eigen`). With
+    /// S > 1 the interval [0, c]
     /// holding the k smallest eigenvalues is cut into S parts (cuts and
     /// exact counts from LDLᵀ inertia), each part is found by its own
     /// shift-invert Krylov run (interior shifts factor L − σM by unpivoted
@@ -318,8 +318,25 @@ pub fn solve_eigen(
     let t_total = Instant::now();
     let threads = opts.threads.max(1);
     let par = par_of(threads);
-    let (lower, diag, m) = lb.active_problem();
+    let (lower, diag, mut m) = lb.active_problem();
     let n = m.len();
+    // Scale-free: the pencil is solved with M rescaled to unit total area
+    // (cotangent weights are dimensionless, so L needs nothing). Eigenvalues
+    // scale as 1/area and eigenvectors as 1/√area; both are mapped back at
+    // the end. Without this the Krylov run saw θ = 1/(λ − σ) of order the
+    // mesh's area, and meshes a few millimetres across (area 1e-6) stopped
+    // converging (35 of 208 pairs after 200 restarts).
+    let area_scale = {
+        let a: f64 = m.iter().sum();
+        if a > 0.0 && a.is_finite() {
+            a
+        } else {
+            1.0
+        }
+    };
+    for x in m.iter_mut() {
+        *x /= area_scale;
+    }
     let mut rep = SolveReport {
         n,
         n_vertices: lb.n_vertices(),
@@ -330,8 +347,12 @@ pub fn solve_eigen(
         ..Default::default()
     };
     let t = Instant::now();
-    let sigma = sigma_for(opts.shift, &lower, &diag, &m)?;
-    rep.sigma = sigma;
+    let shift = match opts.shift {
+        Shift::Fixed(s) => Shift::Fixed(s * area_scale),
+        other => other,
+    };
+    let sigma = sigma_for(shift, &lower, &diag, &m)?;
+    rep.sigma = sigma / area_scale;
     let pencil = Pencil::new(lower, diag, m)?;
     rep.factor_nnz = pencil.factor_nnz();
 
@@ -344,7 +365,8 @@ pub fn solve_eigen(
                     "adaptive count needs t_min > 0 and 0 < tol < 1 (t_min {t_min}, tol {tol})"
                 )));
             }
-            let cut = -tol.ln() / t_min;
+            // in the unit-area units of the pencil
+            let cut = -tol.ln() / t_min * area_scale;
             let c = count_below(&pencil, cut, par).ok_or_else(|| {
                 SpectralError::Factorization("inertia at the adaptive cut failed".into())
             })?;
@@ -412,11 +434,13 @@ pub fn solve_eigen(
         };
         rep.solve_s = t.elapsed().as_secs_f64();
     } else if let Some(f) = {
-        // Automatic: with two or more threads, two slices run concurrently
-        // (measured: 1.3× faster than one shift with both threads at 10k
-        // vertices, 1.2× at 100k); one thread keeps the single shift.
         let slices = match opts.slices {
-            0 if threads >= 2 && k >= 100 && n >= 5000 => 2,
+            // Automatic is one shift. Interior slices stalled: their
+            // shift-invert operator is indefinite and the slice's edge
+            // eigenvalues have |θ| equal to those just outside it, so on
+            // some meshes (a 10k-vertex CAD part) a slice ran its 200
+            // restarts without converging before the single shift was
+            // tried: 69 s against 2.5 s with one thread.
             0 => 1,
             s => s,
         };
@@ -573,7 +597,10 @@ pub fn solve_eigen(
 
     // adaptive truncation bound from the first dropped eigenvalue
     if let EigenCount::Adaptive { t_min, .. } = opts.count {
-        rep.truncation_bound = found.lambda.get(k).map(|&l| (-l * t_min).exp());
+        rep.truncation_bound = found
+            .lambda
+            .get(k)
+            .map(|&l| (-l / area_scale * t_min).exp());
     }
 
     // final k pairs: φ = M^{-1/2} y, verified on the original pencil
@@ -584,15 +611,16 @@ pub fn solve_eigen(
     // order by Rayleigh quotient (more accurate than the Ritz values)
     let mut idx: Vec<usize> = (0..k).collect();
     idx.sort_by(|&a, &b| q.rayleigh[a].total_cmp(&q.rayleigh[b]));
-    let eigenvalues: Vec<f64> = idx.iter().map(|&i| q.rayleigh[i]).collect();
-    if idx.iter().enumerate().any(|(a, &b)| a != b) {
-        phi = Mat::<f64>::from_fn(n, k, |i, c| phi[(i, idx[c])]);
-    }
+    let eigenvalues: Vec<f64> = idx.iter().map(|&i| q.rayleigh[i] / area_scale).collect();
+    // back to the mesh's own mass: φᵀMφ = 1 with M = area·M'
+    let unscale = 1.0 / area_scale.sqrt();
+    phi = Mat::<f64>::from_fn(n, k, |i, c| phi[(i, idx[c])] * unscale);
     rep.residual = q.residuals.iter().cloned().fold(0.0, f64::max);
     rep.pair_residuals = idx.iter().map(|&i| q.residuals[i]).collect();
     rep.backward_error = q.backward_errors.iter().cloned().fold(0.0, f64::max);
     rep.orthonormality = q.orthonormality;
     rep.verify_s += tv.elapsed().as_secs_f64();
+    rep.tau /= area_scale;
     rep.k = k;
     rep.block = block;
     rep.max_basis = if use_dense { n } else { max_basis };

@@ -9,7 +9,7 @@
 //!   BoF and SS-BoF vectors under one vocabulary.
 
 use heatseek_descriptor::{Vocabulary, VocabularyParams};
-use heatseek_mesh::{MeshDigest, MeshStats, RepairReport};
+use heatseek_mesh::{MeshDigest, MeshStats, RepairReport, ResolutionReport};
 use serde::{Deserialize, Serialize};
 
 pub use heatseek_descriptor::ShapeSummary;
@@ -45,6 +45,13 @@ pub struct ShapeRecord {
     /// mesh uploaded again in other bytes (`None` for shapes stored before
     /// schema 3 whose upload was not kept).
     pub digest: Option<MeshDigest>,
+    /// What the working resolution did before the spectral stage (vertices
+    /// before and after, gap closing, time); `None` for shapes stored
+    /// before schema 4.
+    pub resolution: Option<ResolutionReport>,
+    /// Eigen solves it took to get a verified spectrum (1 unless a retry
+    /// was needed; 0 for shapes stored before schema 4).
+    pub eigen_attempts: u32,
 }
 
 /// What an upload whose mesh is already in the library becomes.

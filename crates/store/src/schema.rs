@@ -13,15 +13,20 @@ use crate::StoreError;
 pub(crate) mod m0001_split_shape_records;
 #[path = "../../../migrations/0002_mesh_digests.rs"]
 pub(crate) mod m0002_mesh_digests;
+#[path = "../../../migrations/0003_working_resolution.rs"]
+pub(crate) mod m0003_working_resolution;
 
 /// The schema this build writes.
-pub const SCHEMA_VERSION: u32 = 3;
+pub const SCHEMA_VERSION: u32 = 4;
 
 type Migration = fn(&sled::Db) -> Result<(), String>;
 
 /// `MIGRATIONS[i]` takes schema `i + 1` to `i + 2`.
-const MIGRATIONS: [Migration; (SCHEMA_VERSION - 1) as usize] =
-    [m0001_split_shape_records::run, m0002_mesh_digests::run];
+const MIGRATIONS: [Migration; (SCHEMA_VERSION - 1) as usize] = [
+    m0001_split_shape_records::run,
+    m0002_mesh_digests::run,
+    m0003_working_resolution::run,
+];
 
 pub(crate) fn read_version(db: &sled::Db) -> Result<Option<u32>, StoreError> {
     let meta = db.open_tree("meta")?;

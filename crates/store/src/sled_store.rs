@@ -15,8 +15,9 @@ use crate::{
 
 /// Layout bytes of each value type (see `codec`). `ShapeRecord` starts at 2:
 /// layout 1 is schema 1's record, which also held the summary and encoding;
-/// layout 3 (schema 3) adds the mesh digest.
-pub(crate) const SHAPE_LAYOUT: u8 = 3;
+/// layout 3 (schema 3) adds the mesh digest, layout 4 (schema 4) the working
+/// resolution and the eigen solve count.
+pub(crate) const SHAPE_LAYOUT: u8 = 4;
 pub(crate) const SUMMARY_LAYOUT: u8 = 1;
 pub(crate) const ENCODING_LAYOUT: u8 = 1;
 pub(crate) const VOCABULARY_LAYOUT: u8 = 1;

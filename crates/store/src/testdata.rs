@@ -46,6 +46,8 @@ pub fn record(id: u64) -> ShapeRecord {
             .map(|i| (i as f32 + 1.0) * 1e-3 * (id as f32 + 1.0))
             .collect(),
         digest: None,
+        resolution: None,
+        eigen_attempts: 1,
     }
 }
 

@@ -1,0 +1,157 @@
+//! Memory admission: every job that loads a model (an ingest task, a search
+//! by model, an upload check) reserves its estimated peak memory from one
+//! budget before it starts, so that the jobs running at once never need
+//! more than `server.memory_budget` together, whatever their models.
+//!
+//! The estimate comes from the upload's size, the only thing known before
+//! parsing: a mesh file cannot describe more vertices than its bytes allow,
+//! and the loader's peak per vertex is bounded (parse, weld, repair), while
+//! the spectral stage works on at most `[pipeline.resolution] max_vertices`
+//! vertices whatever the model. A job larger than the whole budget runs
+//! alone.
+
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::{Duration, Instant};
+
+/// A budget of bytes shared by the jobs of one process.
+#[derive(Debug)]
+pub struct MemoryBudget {
+    total: u64,
+    used: Mutex<u64>,
+    freed: Condvar,
+}
+
+/// Memory held by one running job; given back when dropped.
+#[derive(Debug)]
+pub struct Reservation {
+    budget: Arc<MemoryBudget>,
+    bytes: u64,
+}
+
+impl MemoryBudget {
+    /// A budget of `total` bytes (at least 1).
+    pub fn new(total: u64) -> Arc<MemoryBudget> {
+        Arc::new(MemoryBudget {
+            total: total.max(1),
+            used: Mutex::new(0),
+            freed: Condvar::new(),
+        })
+    }
+
+    /// The budget in bytes.
+    pub fn total(&self) -> u64 {
+        self.total
+    }
+
+    /// Bytes reserved by running jobs.
+    pub fn in_use(&self) -> u64 {
+        *self.used.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Reserves `bytes` (clamped to the budget: a job larger than the
+    /// budget waits until nothing else runs), waiting at most `wait`;
+    /// `None` when it could not be had in time.
+    pub fn acquire(self: &Arc<Self>, bytes: u64, wait: Duration) -> Option<Reservation> {
+        let want = bytes.min(self.total);
+        let deadline = Instant::now().checked_add(wait);
+        let mut used = self.used.lock().unwrap_or_else(|e| e.into_inner());
+        while *used + want > self.total {
+            let left = match deadline {
+                Some(d) => d.saturating_duration_since(Instant::now()),
+                None => Duration::from_secs(3600),
+            };
+            if left.is_zero() {
+                return None;
+            }
+            used = self
+                .freed
+                .wait_timeout(used, left)
+                .unwrap_or_else(|e| e.into_inner())
+                .0;
+        }
+        *used += want;
+        Some(Reservation {
+            budget: self.clone(),
+            bytes: want,
+        })
+    }
+}
+
+impl Reservation {
+    /// Bytes held.
+    pub fn bytes(&self) -> u64 {
+        self.bytes
+    }
+}
+
+impl Drop for Reservation {
+    fn drop(&mut self) {
+        let mut used = self.budget.used.lock().unwrap_or_else(|e| e.into_inner());
+        *used = used.saturating_sub(self.bytes);
+        self.budget.freed.notify_all();
+    }
+}
+
+/// Peak memory of loading and processing a model of `upload_bytes` bytes.
+///
+/// Measured (`heatseek inspect`, peak RSS less the idle process): a
+/// 2,000,000-vertex ASCII OFF of 160 MB peaks at about 6 times its size;
+/// binary formats hold more vertices per byte (a binary PLY of 12-byte
+/// vertices and 13-byte faces: about 38 bytes per vertex) and peak at about
+/// 12 times theirs. 12 × the upload bounds both; the spectral stage at the
+/// working resolution adds at most `spectral_bytes`.
+pub fn estimate_job_bytes(upload_bytes: usize, spectral_bytes: u64) -> u64 {
+    12 * upload_bytes as u64 + spectral_bytes
+}
+
+/// Peak memory of the spectral stage of a working mesh of `vertices`
+/// vertices with `k` eigenpairs: the eigenvector block and the Krylov basis
+/// (about 3k columns of n doubles), the factor and the signatures, measured
+/// at about 60 MB at 4,000 vertices and k = 130.
+pub fn spectral_bytes(vertices: usize, k: usize) -> u64 {
+    let n = vertices.max(1) as u64;
+    let k = k.max(1) as u64;
+    8 * n * (4 * k + 200) + (32 << 20)
+}
+
+/// [`estimate_job_bytes`] for an upload of `upload_bytes` under `params`.
+pub fn job_estimate(upload_bytes: usize, params: &crate::PipelineParams) -> u64 {
+    let n = match params.resolution.max_vertices {
+        0 => upload_bytes / 12,
+        m => m,
+    };
+    estimate_job_bytes(upload_bytes, spectral_bytes(n, params.eigenpairs))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reservations_never_exceed_the_budget_and_are_given_back() {
+        let b = MemoryBudget::new(100);
+        let r1 = b.acquire(60, Duration::ZERO).unwrap();
+        assert_eq!(b.in_use(), 60);
+        assert!(b.acquire(50, Duration::from_millis(20)).is_none());
+        let r2 = b.acquire(40, Duration::ZERO).unwrap();
+        assert_eq!(b.in_use(), 100);
+        drop(r1);
+        assert_eq!(b.in_use(), 40);
+        // larger than the budget: clamped, so it runs once alone
+        assert!(b.acquire(1000, Duration::from_millis(10)).is_none());
+        drop(r2);
+        let big = b.acquire(1000, Duration::ZERO).unwrap();
+        assert_eq!(big.bytes(), 100);
+    }
+
+    #[test]
+    fn a_waiting_job_starts_when_memory_is_freed() {
+        let b = MemoryBudget::new(10);
+        let r = b.acquire(10, Duration::ZERO).unwrap();
+        let b2 = b.clone();
+        let t = std::thread::spawn(move || b2.acquire(5, Duration::from_secs(10)).is_some());
+        std::thread::sleep(Duration::from_millis(50));
+        drop(r);
+        assert!(t.join().unwrap());
+    }
+}
