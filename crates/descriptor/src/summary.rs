@@ -83,9 +83,38 @@ impl ShapeSummary {
             return Err(DescriptorError::EmptySpectrum);
         }
         let s = params.points.min(usable);
-        let km = kmeans(
-            descriptors,
-            &weights,
+        // k-means (its seeding) depends on the order of the points; order
+        // them by their signatures (rounded to 1e-9, then exactly), which do
+        // not depend on how the mesh's vertices were numbered, so that a
+        // renumbered copy of a mesh gets the same micro-clusters.
+        let key = |x: usize| -> Vec<i64> {
+            descriptors
+                .row(x)
+                .iter()
+                .map(|v| (v * 1e9).round() as i64)
+                .collect()
+        };
+        let mut order: Vec<usize> = (0..descriptors.len()).collect();
+        let keys: Vec<Vec<i64>> = order.iter().map(|&x| key(x)).collect();
+        order.sort_by(|&a, &b| {
+            keys[a].cmp(&keys[b]).then_with(|| {
+                descriptors
+                    .row(a)
+                    .iter()
+                    .zip(descriptors.row(b))
+                    .fold(std::cmp::Ordering::Equal, |o, (x, y)| {
+                        o.then(x.total_cmp(y))
+                    })
+            })
+        });
+        let mut sorted = PointSet::zeros(order.len(), d);
+        for (i, &x) in order.iter().enumerate() {
+            sorted.row_mut(i).copy_from_slice(descriptors.row(x));
+        }
+        let sorted_weights: Vec<f64> = order.iter().map(|&x| weights[x]).collect();
+        let km_sorted = kmeans(
+            &sorted,
+            &sorted_weights,
             &KMeansOptions {
                 k: s,
                 restarts: 1,
@@ -94,6 +123,10 @@ impl ShapeSummary {
                 seed: params.seed,
             },
         )?;
+        let mut assignment = vec![0u32; order.len()];
+        for (i, &x) in order.iter().enumerate() {
+            assignment[x] = km_sorted.assignment[i];
+        }
         let k = spectrum
             .pairs_above(params.min_time, params.heat_tolerance)
             .clamp(1, spectrum.eigenvalues.len());
@@ -104,7 +137,7 @@ impl ShapeSummary {
             if w <= 0.0 {
                 continue;
             }
-            let c = km.assignment[x] as usize;
+            let c = assignment[x] as usize;
             areas[c] += w;
             for (m, p) in means[c * d..(c + 1) * d].iter_mut().zip(descriptors.row(x)) {
                 *m += w * p;

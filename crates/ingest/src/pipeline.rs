@@ -334,7 +334,7 @@ pub fn solve_verified(
     };
     let area: f64 = lb.mass.iter().sum();
     let attempts = [
-        base.clone(),
+        base,
         EigenOptions {
             threads: 1,
             seed: base.seed.wrapping_add(7919),
@@ -342,12 +342,12 @@ pub fn solve_verified(
             // better conditioned factor when near-zero eigenvalues cluster)
             shift: Shift::Fixed(-20.0 * std::f64::consts::PI / area.max(f64::MIN_POSITIVE)),
             max_restarts: 2 * base.max_restarts,
-            ..base.clone()
+            ..base
         },
         EigenOptions {
             threads: 1,
             method: heatseek_spectral::Method::Dense,
-            ..base.clone()
+            ..base
         },
     ];
     let n = lb.active.len();

@@ -22,6 +22,10 @@
 //! Only the spectral stage sees this mesh: the stored model, its digest and
 //! its thumbnail stay the original.
 
+// `!(x > 0.0)` is also true for NaN, which these guards must catch; index
+// loops mirror the 3 × 3 algebra.
+#![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
+
 use std::collections::HashMap;
 use std::time::Instant;
 
@@ -245,17 +249,24 @@ impl Frame {
 /// face rotated to start at its smallest index, keeping its orientation).
 fn canonical_order(mesh: Mesh) -> Mesh {
     let n = mesh.vertices.len();
-    let key = |p: &[f64; 3]| p.map(|x| (x * 1e9).round() as i64);
+    let keys: Vec<[i64; 3]> = mesh
+        .vertices
+        .iter()
+        .map(|p| p.map(|x| (x * 1e9).round() as i64))
+        .collect();
     let mut order: Vec<u32> = (0..n as u32).collect();
-    order.sort_by(|&a, &b| {
+    order.sort_unstable_by(|&a, &b| {
         let (pa, pb) = (&mesh.vertices[a as usize], &mesh.vertices[b as usize]);
-        key(pa).cmp(&key(pb)).then_with(|| {
-            pa.iter()
-                .zip(pb)
-                .fold(std::cmp::Ordering::Equal, |o, (x, y)| {
-                    o.then(x.total_cmp(y))
-                })
-        })
+        keys[a as usize]
+            .cmp(&keys[b as usize])
+            .then_with(|| {
+                pa.iter()
+                    .zip(pb)
+                    .fold(std::cmp::Ordering::Equal, |o, (x, y)| {
+                        o.then(x.total_cmp(y))
+                    })
+            })
+            .then(a.cmp(&b))
     });
     let mut rank = vec![0u32; n];
     for (r, &i) in order.iter().enumerate() {
@@ -538,10 +549,12 @@ pub fn simplify(mesh: &Mesh, max_vertices: usize) -> (Mesh, bool) {
 /// Refines until the mesh has about `min_vertices` vertices: each pass
 /// splits every edge longer than ℓ at its midpoint (ℓ the edge length of a
 /// uniform triangulation of the same area with `min_vertices` vertices,
-/// V ≈ 2A / (√3 ℓ²)), faces split conformingly by how many of their edges
-/// were split (red–green refinement: 1 → 2, 2 → 3, 3 → 4 triangles). Long
-/// edges go first, so badly shaped triangles improve; positions are only
-/// ever midpoints, so the surface does not change.
+/// V ≈ 2A / (√3 ℓ²)), closes the marking so that no face has exactly two
+/// split edges, and splits faces conformingly (red–green refinement: one
+/// split edge → 2 triangles, three → 4). Long edges go first, so badly
+/// shaped triangles improve; positions are only ever midpoints, so the
+/// surface does not change, and the result does not depend on vertex or
+/// face order.
 pub fn refine(mesh: &Mesh, min_vertices: usize) -> Mesh {
     let mut v = mesh.vertices.clone();
     let mut faces = mesh.faces.clone();
@@ -576,6 +589,32 @@ pub fn refine(mesh: &Mesh, min_vertices: usize) -> Mesh {
             // every edge is below ℓ but the band is not reached: shorter ℓ
             ell /= std::f64::consts::SQRT_2;
             continue;
+        }
+        // Closure: a face with two split edges gets its third split too, so
+        // that every face splits in 2 or in 4 and no diagonal has to be
+        // chosen (on symmetric meshes the two diagonals tie, and the choice
+        // would depend on vertex numbering).
+        loop {
+            let mut added = false;
+            for f in &faces {
+                let keys = [0, 1, 2].map(|k| {
+                    let (a, b) = (f[k], f[(k + 1) % 3]);
+                    (a.min(b), a.max(b))
+                });
+                if keys.iter().filter(|k| mid.contains_key(k)).count() == 2 {
+                    for key in keys {
+                        if let std::collections::hash_map::Entry::Vacant(e) = mid.entry(key) {
+                            let (pa, pb) = (v[key.0 as usize], v[key.1 as usize]);
+                            e.insert(v.len() as u32);
+                            v.push([0, 1, 2].map(|i| 0.5 * (pa[i] + pb[i])));
+                            added = true;
+                        }
+                    }
+                }
+            }
+            if !added {
+                break;
+            }
         }
         let mut next = Vec::with_capacity(faces.len() * 2);
         for f in &faces {

@@ -53,6 +53,13 @@ pub struct Metrics {
     pub shapes: Gauge,
     pub index_bytes: Gauge<i64, std::sync::atomic::AtomicI64>,
     pub uploads_bytes: Counter<u64, AtomicU64>,
+    /// Eigen solves retried after an unverified result, and eigenproblems
+    /// left unverified (their task failed), since the process started.
+    pub eigen_retries: Gauge,
+    pub eigen_unverified: Gauge,
+    /// The memory budget and what running jobs reserve of it.
+    pub memory_budget: Gauge,
+    pub memory_reserved: Gauge,
 }
 
 impl Metrics {
@@ -104,7 +111,35 @@ impl Metrics {
             "Bytes of accepted uploads",
             uploads_bytes.clone(),
         );
+        let eigen_retries = Gauge::default();
+        let eigen_unverified = Gauge::default();
+        let memory_budget = Gauge::default();
+        let memory_reserved = Gauge::default();
+        registry.register(
+            "eigen_retries",
+            "Eigen solves retried after an unverified result (since start)",
+            eigen_retries.clone(),
+        );
+        registry.register(
+            "eigen_unverified",
+            "Eigenproblems still unverified after every retry; their task failed (since start)",
+            eigen_unverified.clone(),
+        );
+        registry.register(
+            "memory_budget_bytes",
+            "Memory budget of model-loading jobs",
+            memory_budget.clone(),
+        );
+        registry.register(
+            "memory_reserved_bytes",
+            "Memory reserved by running model-loading jobs",
+            memory_reserved.clone(),
+        );
         Metrics {
+            eigen_retries,
+            eigen_unverified,
+            memory_budget,
+            memory_reserved,
             registry,
             requests,
             latency,

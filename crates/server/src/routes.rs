@@ -410,7 +410,12 @@ pub async fn search(
                 format: model.format,
                 folder: None,
             };
-            let processed = process(&input, &mesh, library.params())?;
+            // a query needs no thumbnail (1.4 s of a 2M-vertex search)
+            let params = heatseek_ingest::PipelineParams {
+                thumbnail_size: 0,
+                ..library.params().clone()
+            };
+            let processed = process(&input, &mesh, &params)?;
             let vectors = library.query_vectors(&processed)?;
             let result =
                 library.search(&vectors, method, k, collection.as_deref(), None, &|v, t| {
@@ -646,6 +651,13 @@ pub async fn metrics(State(s): State<SharedState>) -> Response {
     m.processing.set(s.worker.busy() as i64);
     m.shapes.set(s.library.len() as i64);
     m.index_bytes.set(s.library.stats().index_bytes as i64);
+    let relaxed = std::sync::atomic::Ordering::Relaxed;
+    m.eigen_retries
+        .set(heatseek_ingest::EIGEN_RETRIES.load(relaxed) as i64);
+    m.eigen_unverified
+        .set(heatseek_ingest::EIGEN_UNVERIFIED.load(relaxed) as i64);
+    m.memory_budget.set(s.memory.total() as i64);
+    m.memory_reserved.set(s.memory.in_use() as i64);
     (
         [(
             header::CONTENT_TYPE,

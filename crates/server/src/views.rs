@@ -18,6 +18,8 @@ pub fn query_summary(processed: &heatseek_ingest::Processed) -> Value {
         "repair": processed.repair,
         "repair_summary": processed.repair.summary(),
         "spectrum": processed.spectrum_info,
+        "resolution": processed.resolution,
+        "eigen_attempts": processed.eigen_attempts,
         "stages": processed.stages,
     })
 }
@@ -146,6 +148,13 @@ pub struct ShapeView {
     /// verified by inertia.
     #[schema(value_type = Object)]
     pub spectrum: Value,
+    /// What the working resolution did before the spectral stage (vertices
+    /// and faces before and after, components, welded gap vertices, action,
+    /// milliseconds); null for shapes stored before it existed.
+    #[schema(value_type = Object)]
+    pub resolution: Value,
+    /// Eigen solves it took to get a verified spectrum (0: not recorded).
+    pub eigen_attempts: u32,
 }
 
 impl From<&ShapeRecord> for ShapeView {
@@ -165,6 +174,8 @@ impl From<&ShapeRecord> for ShapeView {
             repair: serde_json::to_value(&r.repair).unwrap_or(Value::Null),
             repair_summary: r.repair.summary(),
             spectrum: serde_json::to_value(&r.spectrum).unwrap_or(Value::Null),
+            resolution: serde_json::to_value(&r.resolution).unwrap_or(Value::Null),
+            eigen_attempts: r.eigen_attempts,
         }
     }
 }

@@ -80,6 +80,7 @@ pub mod inertia;
 pub mod intrinsic_delaunay;
 pub mod lanczos;
 pub mod laplacian;
+pub mod load;
 pub mod mass;
 pub mod rng;
 pub mod solve;

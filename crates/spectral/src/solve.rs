@@ -150,7 +150,7 @@ pub struct SolveReport {
     pub k: usize,
     /// "krylov" or "dense"
     pub method: &'static str,
-    /// threads used
+    /// threads used (the request, less the cores other runnable work held)
     pub threads: usize,
     /// the shift σ
     pub sigma: f64,
@@ -316,7 +316,9 @@ pub fn solve_eigen(
     opts: &EigenOptions,
 ) -> Result<(Eigenbasis, SolveReport), SpectralError> {
     let t_total = Instant::now();
-    let threads = opts.threads.max(1);
+    // no more threads than the cores other work leaves idle (see `load`)
+    let threads = crate::load::threads_available(opts.threads.max(1));
+    let opts = &EigenOptions { threads, ..*opts };
     let par = par_of(threads);
     let (lower, diag, mut m) = lb.active_problem();
     let n = m.len();

@@ -373,3 +373,58 @@ fn spectrum_slicing_matches_single_shift() {
         );
     }
 }
+
+/// The spectral stage is scale-free: the same mesh at scales 1e-4 to 1e4,
+/// and far from the origin, gives the same area-normalized eigenvalues λ·A
+/// to 1e-8 (a mesh a few millimetres across once stopped converging: 35 of
+/// 208 Ritz pairs after 200 restarts).
+#[test]
+fn eigenvalues_do_not_depend_on_units_or_position() {
+    let (v0, f) = torus(48, 20, 1.0, 0.35);
+    // an asymmetric torus: no degenerate eigenvalues to blur the comparison
+    let v0: Vec<[f64; 3]> = v0
+        .iter()
+        .map(|p| [p[0] * (1.0 + 0.2 * p[1]), p[1], p[2] + 0.1 * p[0] * p[0]])
+        .collect();
+    let opts = EigenOptions {
+        count: EigenCount::Fixed(60),
+        method: Method::Krylov,
+        ..Default::default()
+    };
+    let normalized = |scale: f64, offset: f64| -> Vec<f64> {
+        let v: Vec<[f64; 3]> = v0
+            .iter()
+            .map(|p| p.map(|x| x * scale + offset * scale))
+            .collect();
+        let lb = LaplaceBeltrami::assemble(&v, &f, &LaplacianOptions::default()).unwrap();
+        let (basis, report) = solve_eigen(&lb, &opts).unwrap();
+        assert!(
+            report.verified,
+            "scale {scale:e}, offset {offset}: {report:?}"
+        );
+        let area: f64 = basis.mass.iter().sum();
+        // eigenvectors are M-orthonormal in the mesh's own units
+        let phi0: f64 = (0..v.len())
+            .map(|i| basis.mass[i] * basis.eigenvectors[(i, 1)].powi(2))
+            .sum();
+        assert!((phi0 - 1.0).abs() < 1e-9, "φ_1ᵀMφ_1 = {phi0}");
+        basis.eigenvalues.iter().map(|l| l * area).collect()
+    };
+    let reference = normalized(1.0, 0.0);
+    for (scale, offset) in [
+        (1e-4, 0.0),
+        (1.3e-2, 0.0),
+        (1e-3, 0.0),
+        (1e4, 0.0),
+        (1e-4, 1e3),
+        (1e4, 1e3),
+    ] {
+        let got = normalized(scale, offset);
+        for (j, (a, b)) in got.iter().zip(&reference).enumerate().skip(1) {
+            assert!(
+                ((a - b) / b).abs() < 1e-8,
+                "scale {scale:e}, offset {offset}: λ_{j}·A = {a} against {b}"
+            );
+        }
+    }
+}

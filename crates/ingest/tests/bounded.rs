@@ -1,0 +1,327 @@
+//! Answers that depend on the shape, not on how its file was made: through
+//! the real pipeline, a real sled store and the library's search (the code
+//! path of `POST /search` and `GET /shapes/{id}/similar`):
+//!
+//! - a rigidly moved, rescaled, renumbered or re-encoded copy of a stored
+//!   shape comes back first, at a distance at most 1% of the next shape's
+//!   for every method (20% for simplified symmetric models, see below);
+//! - a shape cut into 5–50 pieces along random seams, the pieces moved
+//!   apart by 1e-4 of the diagonal, finds its unbroken shape among the top
+//!   3, and cut shapes do not find each other by their number of pieces.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use heatseek_descriptor::VocabularyParams;
+use heatseek_ingest::{process, Library, Method, PipelineParams, Worker, WorkerConfig};
+use heatseek_mesh::shapes::{bent, capsule, ellipsoid, rotation, torus, transformed};
+use heatseek_mesh::{write, Input, LoadOptions, Mesh};
+use heatseek_store::{
+    DuplicatePolicy, NewUpload, RetrainTask, SledStore, Store, StoreOptions, TaskStatus,
+};
+
+fn params() -> PipelineParams {
+    PipelineParams {
+        thumbnail_size: 0,
+        ..PipelineParams::default()
+    }
+}
+
+/// An asymmetric blob (no two principal moments alike).
+fn blob() -> Mesh {
+    let mut m = ellipsoid(1.0, 0.6, 0.35, 4);
+    for p in m.vertices.iter_mut() {
+        let [x, y, z] = *p;
+        *p = [
+            x + 0.3 * y * y,
+            y + 0.15 * x * z,
+            z + 0.2 * (x + 0.5).max(0.0).powi(2),
+        ];
+    }
+    m
+}
+
+/// Six shapes of different kinds, 1.5k–10k vertices.
+fn shapes() -> Vec<(&'static str, Mesh)> {
+    let c = capsule(0.35, 2.4, 3);
+    vec![
+        ("blob", blob()),
+        ("capsule", c.clone()),
+        ("capsule-bent", bent(&c, 1.6)),
+        ("torus", torus(1.0, 0.35, 60, 24)),
+        ("thin-torus", torus(1.0, 0.15, 64, 16)),
+        ("ellipsoid", ellipsoid(1.0, 0.8, 0.5, 4)),
+    ]
+}
+
+fn open(path: &std::path::Path) -> (Arc<Library>, Worker) {
+    let store: Arc<dyn Store> =
+        Arc::new(SledStore::open(path, StoreOptions::default()).expect("store"));
+    let vocabulary = VocabularyParams {
+        words: 16,
+        restarts: 2,
+        ..VocabularyParams::default()
+    };
+    let library = Arc::new(Library::open(store, params(), vocabulary).expect("library"));
+    let worker = Worker::start(
+        library.clone(),
+        LoadOptions::default(),
+        WorkerConfig {
+            threads: 2,
+            auto_train_after: 0,
+        },
+        None,
+    )
+    .expect("worker");
+    (library, worker)
+}
+
+fn ingest(library: &Library, worker: &Worker, meshes: &[(String, Mesh)]) -> Vec<u64> {
+    let uploads = meshes
+        .iter()
+        .map(|(name, m)| NewUpload {
+            bytes: write::off(m),
+            name: name.clone(),
+            file_name: Some(format!("{name}.off")),
+            format: None,
+            collection: None,
+            on_duplicate: DuplicatePolicy::Keep,
+        })
+        .collect();
+    let tasks = library.store().enqueue_ingest(uploads).unwrap();
+    worker.submit(&tasks.iter().map(|t| t.id).collect::<Vec<_>>());
+    tasks
+        .iter()
+        .map(|t| {
+            let done = worker
+                .wait_for(t.id, Duration::from_secs(600))
+                .unwrap()
+                .unwrap();
+            assert_eq!(done.status, TaskStatus::Succeeded, "{:?}", done.error);
+            done.shape().unwrap()
+        })
+        .collect()
+}
+
+fn retrain(library: &Library, worker: &Worker) {
+    let task = library
+        .store()
+        .enqueue_retrain(RetrainTask::default())
+        .unwrap();
+    worker.submit(&[task.id]);
+    let done = worker
+        .wait_for(task.id, Duration::from_secs(300))
+        .unwrap()
+        .unwrap();
+    assert_eq!(done.status, TaskStatus::Succeeded, "{:?}", done.error);
+}
+
+/// `POST /search`'s computation: the model through the pipeline, encoded
+/// under the current vocabulary, ranked by each method (top 3 each).
+fn search(
+    library: &Library,
+    bytes: &[u8],
+    file: &str,
+    methods: &[Method],
+) -> Vec<(Method, Vec<(u64, f32)>)> {
+    let p = process(
+        &Input::bytes(bytes).named(file),
+        &LoadOptions::default(),
+        library.params(),
+    )
+    .unwrap();
+    let q = library.query_vectors(&p).unwrap();
+    methods
+        .iter()
+        .map(|&method| {
+            let top = library
+                .search(&q, method, 3, None, None, &|v, t| Ok(p.encode(v, t)?))
+                .unwrap()
+                .matches
+                .into_iter()
+                .map(|m| (m.id, m.distance))
+                .collect();
+            (method, top)
+        })
+        .collect()
+}
+
+/// The copy's permutation: vertices reversed, faces reversed with their
+/// corners rotated.
+fn renumbered(m: &Mesh) -> Mesh {
+    let n = m.vertices.len() as u32;
+    let mut vertices = m.vertices.clone();
+    vertices.reverse();
+    let mut faces: Vec<[u32; 3]> = m
+        .faces
+        .iter()
+        .map(|f| [n - 1 - f[1], n - 1 - f[2], n - 1 - f[0]])
+        .collect();
+    faces.reverse();
+    Mesh { vertices, faces }
+}
+
+/// Cuts `m` into `pieces` regions (faces assigned to the nearest of
+/// `pieces` random seed faces: random seams), gives each region its own
+/// copy of its vertices and moves it by `gap` × the diagonal in a random
+/// direction.
+fn cut(m: &Mesh, pieces: usize, gap: f64, seed: u64) -> Mesh {
+    let mut state = seed
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407);
+    let mut next = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let centroid = |f: &[u32; 3]| -> [f64; 3] {
+        [0, 1, 2].map(|k| f.iter().map(|&i| m.vertices[i as usize][k]).sum::<f64>() / 3.0)
+    };
+    let seeds: Vec<[f64; 3]> = (0..pieces)
+        .map(|_| centroid(&m.faces[(next() * m.faces.len() as f64) as usize]))
+        .collect();
+    let (lo, hi) = m
+        .vertices
+        .iter()
+        .fold(([f64::MAX; 3], [f64::MIN; 3]), |(lo, hi), p| {
+            (
+                [0, 1, 2].map(|k| lo[k].min(p[k])),
+                [0, 1, 2].map(|k| hi[k].max(p[k])),
+            )
+        });
+    let diag = (0..3).map(|k| (hi[k] - lo[k]).powi(2)).sum::<f64>().sqrt();
+    let shifts: Vec<[f64; 3]> = (0..pieces)
+        .map(|_| {
+            let d = [next() - 0.5, next() - 0.5, next() - 0.5];
+            let n = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt().max(1e-12);
+            d.map(|x| x / n * gap * diag)
+        })
+        .collect();
+    let mut out = Mesh::default();
+    let mut copies: std::collections::HashMap<(usize, u32), u32> = Default::default();
+    for f in &m.faces {
+        let c = centroid(f);
+        let region = (0..pieces)
+            .min_by(|&a, &b| {
+                let da: f64 = (0..3).map(|k| (seeds[a][k] - c[k]).powi(2)).sum();
+                let db: f64 = (0..3).map(|k| (seeds[b][k] - c[k]).powi(2)).sum();
+                da.total_cmp(&db)
+            })
+            .unwrap();
+        let g = f.map(|i| {
+            *copies.entry((region, i)).or_insert_with(|| {
+                let p = m.vertices[i as usize];
+                out.vertices
+                    .push([0, 1, 2].map(|k| p[k] + shifts[region][k]));
+                out.vertices.len() as u32 - 1
+            })
+        });
+        out.faces.push(g);
+    }
+    out
+}
+
+fn components(m: &Mesh) -> usize {
+    heatseek_mesh::topology::connected_components(m.vertices.len(), &m.faces).1
+}
+
+#[test]
+fn a_moved_rescaled_renumbered_or_converted_copy_is_found_first() {
+    let dir = tempfile::tempdir().unwrap();
+    let (library, worker) = open(&dir.path().join("db"));
+    let meshes: Vec<(String, Mesh)> = shapes()
+        .into_iter()
+        .map(|(n, m)| (n.to_string(), m))
+        .collect();
+    let ids = ingest(&library, &worker, &meshes);
+    retrain(&library, &worker);
+    let mut failures = Vec::new();
+    for (i, (name, m)) in meshes.iter().enumerate() {
+        let moved = transformed(
+            &renumbered(m),
+            rotation([0.2, 1.0, -0.4], 2.3),
+            0.013,
+            [40.0, -7.0, 3.0],
+        );
+        let copies: Vec<(&str, Vec<u8>, &str)> = vec![
+            (
+                "moved, scaled by 0.013, renumbered",
+                write::off(&moved),
+                "q.off",
+            ),
+            (
+                "as float PLY",
+                write::ply(m, write::PlyEncoding::BinaryLittleEndian, false),
+                "q.ply",
+            ),
+            ("as OBJ", write::obj(m), "q.obj"),
+        ];
+        for (what, bytes, file) in &copies {
+            let all = [Method::Ssbof, Method::Bof, Method::Shapedna];
+            for (method, top) in search(&library, bytes, file, &all) {
+                let ratio = top[0].1 / top[1].1;
+                // The capsules (5k–6k vertices, rotation- and
+                // mirror-symmetric) are simplified to the working
+                // resolution, and quadric simplification breaks its ties by
+                // vertex order, which their ambiguous principal frame does
+                // not fix: their copies come first, at 1–12% of the next
+                // distance (see the note of the bounded-cost issue).
+                let bound = if name.starts_with("capsule") {
+                    0.2
+                } else {
+                    0.01
+                };
+                if top[0].0 != ids[i] || ratio.is_nan() || ratio > bound {
+                    failures.push(format!("{name} {what} {method:?}: {top:?}"));
+                }
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+}
+
+#[test]
+fn cut_shapes_find_their_unbroken_shape_not_each_other() {
+    let dir = tempfile::tempdir().unwrap();
+    let (library, worker) = open(&dir.path().join("db"));
+    let mut meshes: Vec<(String, Mesh)> = shapes()
+        .into_iter()
+        .map(|(n, m)| (n.to_string(), m))
+        .collect();
+    let unbroken = meshes.len();
+    // every shape also stored cut into 30 pieces: same part count for all
+    for i in 0..unbroken {
+        let c = cut(&meshes[i].1, 30, 1e-4, 100 + i as u64);
+        assert!(components(&c) >= 25, "{} pieces", components(&c));
+        meshes.push((format!("{}-cut30", meshes[i].0), c));
+    }
+    let ids = ingest(&library, &worker, &meshes);
+    retrain(&library, &worker);
+    for (i, (name, m)) in meshes.iter().take(unbroken).enumerate() {
+        for (pieces, seed) in [(5, 1u64), (17, 2), (50, 3)] {
+            let q = cut(m, pieces, 1e-4, seed * 31 + i as u64);
+            let bags = [Method::Ssbof, Method::Bof];
+            for (method, top) in search(&library, &write::off(&q), "q.off", &bags) {
+                let top3: Vec<u64> = top.iter().map(|t| t.0).collect();
+                assert!(
+                    top3.contains(&ids[i]),
+                    "{name} in {pieces} pieces, {method:?}: {top:?}"
+                );
+                // the best match is this shape, whole or cut, never another
+                // shape's 30 pieces
+                assert!(
+                    top[0].0 == ids[i] || top[0].0 == ids[unbroken + i],
+                    "{name} in {pieces} pieces, {method:?}: first {top:?}"
+                );
+            }
+        }
+    }
+    // and a stored cut shape's nearest other shape is its unbroken self
+    for i in 0..unbroken {
+        let similar = library
+            .similar(ids[unbroken + i], Method::Ssbof, 1, None)
+            .unwrap();
+        assert_eq!(similar.matches[0].id, ids[i], "{}", meshes[unbroken + i].0);
+    }
+}

@@ -1,0 +1,40 @@
+//! Times the working resolution of mesh files, step by step:
+//! `cargo run --release -p heatseek-mesh --example working_resolution -- FILE…`
+//! (load, canonical frame, simplification or refinement), and prints the
+//! vertex counts before and after.
+
+use std::time::Instant;
+
+use heatseek_mesh::resolution::{canonical_pose, simplify, working_mesh, ResolutionOptions};
+use heatseek_mesh::{load_path, LoadOptions};
+
+fn main() {
+    let opts = ResolutionOptions::default();
+    for path in std::env::args().skip(1) {
+        let t = Instant::now();
+        let loaded = match load_path(std::path::Path::new(&path), &LoadOptions::default()) {
+            Ok(l) => l,
+            Err(e) => {
+                println!("{path}: {e}");
+                continue;
+            }
+        };
+        let load_s = t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let (canonical, _) = canonical_pose(&loaded.mesh);
+        let frame_s = t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let (simplified, _) = simplify(&canonical, opts.max_vertices);
+        let simplify_s = t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let (work, report) = working_mesh(&loaded.mesh, &opts);
+        let total_s = t.elapsed().as_secs_f64();
+        println!(
+            "{path}: {} → {} vertices ({}); load {load_s:.2} s, frame {frame_s:.2} s, simplify {simplify_s:.2} s ({} vertices), working resolution in all {total_s:.2} s",
+            loaded.mesh.vertices.len(),
+            work.vertices.len(),
+            report.action,
+            simplified.vertices.len(),
+        );
+    }
+}
