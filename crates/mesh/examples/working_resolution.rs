@@ -1,7 +1,9 @@
 //! Times the working resolution of mesh files, step by step:
 //! `cargo run --release -p heatseek-mesh --example working_resolution -- FILE…`
 //! (load, canonical frame, simplification or refinement), and prints the
-//! vertex counts before and after.
+//! vertex counts before and after. With `WORKING_OUT=DIR` each working mesh
+//! is also written there as OFF (to time the eigen solve at the working
+//! resolution against the reference).
 
 use std::time::Instant;
 
@@ -29,6 +31,15 @@ fn main() {
         let t = Instant::now();
         let (work, report) = working_mesh(&loaded.mesh, &opts);
         let total_s = t.elapsed().as_secs_f64();
+        if let Ok(dir) = std::env::var("WORKING_OUT") {
+            let name = std::path::Path::new(&path)
+                .file_stem()
+                .map_or_else(|| "mesh".into(), |s| s.to_string_lossy().into_owned());
+            let out = std::path::Path::new(&dir).join(format!("{name}.working.off"));
+            if let Err(e) = std::fs::write(&out, heatseek_mesh::write::off(&work)) {
+                println!("{}: {e}", out.display());
+            }
+        }
         println!(
             "{path}: {} → {} vertices ({}); load {load_s:.2} s, frame {frame_s:.2} s, simplify {simplify_s:.2} s ({} vertices), working resolution in all {total_s:.2} s",
             loaded.mesh.vertices.len(),
