@@ -200,8 +200,17 @@ mod tests {
         assert_eq!(c.vocabulary.sigma_factor, 2.0);
         assert_eq!(c.vocabulary.words, 48);
         assert_eq!(c.ranking, RankingParams::paper());
+        // On the meshes as they are, with the reference's k.
+        assert_eq!(c.pipeline.eigenpairs, 200);
+        assert_eq!(
+            (
+                c.pipeline.resolution.min_vertices,
+                c.pipeline.resolution.max_vertices
+            ),
+            (0, 0)
+        );
         // Everything else stays heatseek's default.
-        assert_eq!(c.pipeline.eigenpairs, PipelineParams::default().eigenpairs);
+        assert_eq!(c.pipeline.area, PipelineParams::default().area);
     }
 
     #[test]

@@ -40,9 +40,13 @@ impl Default for VocabularyParams {
     fn default() -> Self {
         VocabularyParams {
             words: 48,
-            // Hard: with the log-HKS, soft assignment by either of the
-            // paper's σ rules ranked worse on the study's first half.
-            sigma_rule: SigmaRule::Hard,
+            // Soft, σ twice the median cluster size (Sec. 4): with the
+            // working resolution it ranked better than hard words on the
+            // study's first half (SS-BoF "All" EER 9.39% against 9.62%,
+            // mean of three vocabulary seeds; hard had won at full
+            // resolution), and it gives different shapes different bags
+            // (hard words put every near-spherical model in one word).
+            sigma_rule: SigmaRule::ClusterSize,
             sigma_factor: 2.0,
             max_samples: 100_000,
             restarts: 4,

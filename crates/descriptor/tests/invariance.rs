@@ -248,11 +248,12 @@ fn hard_words_of_the_log_hks_survive_the_summary() {
         sig.clone(),
         &VocabularyParams {
             words: 16,
+            sigma_rule: SigmaRule::Hard,
             ..VocabularyParams::default()
         },
     )
     .unwrap();
-    assert_eq!(vocab.sigma, 0.0, "hard by default");
+    assert_eq!(vocab.sigma, 0.0, "hard words");
     let (bof, ssbof) = encode(&s, &log, &vocab, 1024.0).unwrap();
     let summary = ShapeSummary::build(&s, &log, &sig, &SummaryParams::default()).unwrap();
     let (bof2, ssbof2) = summary.encode(&vocab, 1024.0).unwrap();
