@@ -527,11 +527,19 @@ pub fn simplify(mesh: &Mesh, max_vertices: usize) -> (Mesh, bool) {
             sloppy = true;
             meshopt::simplify_sloppy_decoder(&indices, &positions, target, f32::MAX, None)
         };
-        let faces: Vec<[u32; 3]> = result
+        let mut faces: Vec<[u32; 3]> = result
             .chunks_exact(3)
             .map(|t| [t[0], t[1], t[2]])
             .filter(|t| t[0] != t[1] && t[1] != t[2] && t[2] != t[0])
             .collect();
+        // collapses can leave two faces on the same three vertices (a
+        // folded pair); the Laplacian would count that triangle twice
+        let mut seen = std::collections::HashSet::with_capacity(faces.len());
+        faces.retain(|f| {
+            let mut k = *f;
+            k.sort_unstable();
+            seen.insert(k)
+        });
         if faces.is_empty() {
             break;
         }
