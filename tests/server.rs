@@ -848,11 +848,14 @@ fn the_same_mesh_uploaded_again_is_reported_and_skipped_on_request() {
     assert_eq!(get(&server.url("/shapes")).json()["total"], 2);
     let task = get(&server.url(&format!("/tasks/{}", skipped["task"]["id"]))).json();
     assert_eq!(task["skipped"], true);
-    // A policy that does not exist is refused before anything is stored.
+    // A policy that does not exist is refused before anything is stored
+    // (a small body: the server answers before reading it, and a client
+    // still writing a large one can see the connection closed).
+    let tiny = b"OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n";
     let a = call(
         "POST",
         &server.url("/shapes?on_duplicate=merge"),
-        Some((&stl, "model/stl")),
+        Some((tiny, "application/octet-stream")),
         &[],
     );
     assert_eq!(
