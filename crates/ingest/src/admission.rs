@@ -94,20 +94,22 @@ impl Drop for Reservation {
 
 /// Peak memory of loading and processing a model of `upload_bytes` bytes.
 ///
-/// Measured (`heatseek inspect`, peak RSS less the idle process): a
-/// 2,000,000-vertex ASCII OFF of 160 MB peaks at about 6 times its size;
-/// binary formats hold more vertices per byte (a binary PLY of 12-byte
-/// vertices and 13-byte faces: about 38 bytes per vertex) and peak at about
-/// 12 times theirs. 12 × the upload bounds both; the spectral stage at the
-/// working resolution adds at most `spectral_bytes`.
+/// Measured: a 2,000,000-vertex ASCII OFF of 160 MB took the server's peak
+/// RSS to 1.1 GiB (about 7 times the file). Binary formats describe more
+/// vertices per byte (a binary PLY of float positions and int faces: about
+/// 38 bytes per vertex against 80 in that OFF), so their peak per byte is
+/// about twice as high; 12 × the upload is meant to cover both (the binary
+/// case was not measured). The spectral stage at the working resolution adds
+/// `spectral_bytes`.
 pub fn estimate_job_bytes(upload_bytes: usize, spectral_bytes: u64) -> u64 {
     12 * upload_bytes as u64 + spectral_bytes
 }
 
 /// Peak memory of the spectral stage of a working mesh of `vertices`
 /// vertices with `k` eigenpairs: the eigenvector block and the Krylov basis
-/// (about 3k columns of n doubles), the factor and the signatures, measured
-/// at about 60 MB at 4,000 vertices and k = 130.
+/// (about 3k columns of n doubles), the factor and the signatures, plus a
+/// fixed 32 MiB. That is 55 MB at 4,000 vertices and k = 130, where
+/// `bench eigen` peaked at 39–48 MB of RSS in all.
 pub fn spectral_bytes(vertices: usize, k: usize) -> u64 {
     let n = vertices.max(1) as u64;
     let k = k.max(1) as u64;

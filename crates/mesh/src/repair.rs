@@ -107,7 +107,7 @@ pub fn repair(raw: RawMesh, opts: &RepairOptions) -> Result<(Mesh, RepairReport)
     let input_faces = raw.faces.len();
 
     // 1. Unreferenced vertices, then finiteness of those that remain.
-    let (mut vertices, mut faces, dropped) = compact(raw.vertices, raw.faces);
+    let (mut vertices, mut faces, dropped) = compact(&raw.vertices, raw.faces);
     report.unreferenced_vertices += dropped;
     if let Some(v) = vertices
         .iter()
@@ -127,7 +127,7 @@ pub fn repair(raw: RawMesh, opts: &RepairOptions) -> Result<(Mesh, RepairReport)
             *f = f.map(|i| map[i as usize]);
         }
         let before = vertices.len();
-        let (v, f, _) = compact(vertices, faces);
+        let (v, f, _) = compact(&vertices, faces);
         vertices = v;
         faces = f;
         report.welded_vertices = before - vertices.len();
@@ -186,7 +186,7 @@ pub fn repair(raw: RawMesh, opts: &RepairOptions) -> Result<(Mesh, RepairReport)
     if kept.is_empty() {
         return Err(MeshError::AllDegenerate { faces: input_faces });
     }
-    let (vertices, mut faces, orphaned) = compact(vertices, kept);
+    let (vertices, mut faces, orphaned) = compact(&vertices, kept);
     report.unreferenced_vertices += orphaned;
 
     // 4. Consistent orientation.
@@ -200,7 +200,10 @@ pub fn repair(raw: RawMesh, opts: &RepairOptions) -> Result<(Mesh, RepairReport)
 
 /// Drops vertices no face uses and renumbers the rest in their old order.
 /// Returns the new vertices, the renumbered faces and how many were dropped.
-fn compact(vertices: Vec<[f64; 3]>, faces: Vec<[u32; 3]>) -> (Vec<[f64; 3]>, Vec<[u32; 3]>, usize) {
+pub(crate) fn compact(
+    vertices: &[[f64; 3]],
+    faces: Vec<[u32; 3]>,
+) -> (Vec<[f64; 3]>, Vec<[u32; 3]>, usize) {
     const UNUSED: u32 = u32::MAX;
     let mut new_index = vec![UNUSED; vertices.len()];
     for f in &faces {

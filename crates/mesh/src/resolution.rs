@@ -31,6 +31,7 @@ use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
+use crate::mesh::{bounding_box, sub, triangle_area};
 use crate::topology::connected_components;
 use crate::Mesh;
 
@@ -81,7 +82,9 @@ pub struct ResolutionReport {
 /// working mesh (new vertex numbering) and what was done.
 pub fn working_mesh(mesh: &Mesh, opts: &ResolutionOptions) -> (Mesh, ResolutionReport) {
     let t = Instant::now();
-    let (_, components_before) = connected_components(mesh.vertices.len(), &mesh.faces);
+    let (canonical, frame) = canonical_pose(mesh);
+    let (labels, components_before) =
+        connected_components(canonical.vertices.len(), &canonical.faces);
     let mut report = ResolutionReport {
         vertices_before: mesh.vertices.len(),
         faces_before: mesh.faces.len(),
@@ -89,11 +92,10 @@ pub fn working_mesh(mesh: &Mesh, opts: &ResolutionOptions) -> (Mesh, ResolutionR
         action: "none".into(),
         ..Default::default()
     };
-    let (canonical, frame) = canonical_pose(mesh);
     let mut work = if opts.gap_tolerance > 0.0 && components_before > 1 {
-        let (m, welded) = close_gaps(&canonical, opts.gap_tolerance);
+        let (m, welded) = close_gaps_between(&canonical, opts.gap_tolerance, &labels);
         report.gap_vertices_welded = welded;
-        // gap closing renumbers in order of first use: order again
+        // welded faces point at their representatives: sort them again
         canonical_order(m)
     } else {
         canonical
@@ -150,11 +152,15 @@ pub fn canonical_pose(mesh: &Mesh) -> (Mesh, Frame) {
     }
     // area-weighted centroid and second moments over the triangles (vertex
     // sums would depend on tessellation density)
+    let areas: Vec<f64> = mesh
+        .faces
+        .iter()
+        .map(|f| triangle_area(v[f[0] as usize], v[f[1] as usize], v[f[2] as usize]))
+        .collect();
     let mut area = 0.0;
     let mut c = [0.0f64; 3];
-    for f in &mesh.faces {
+    for (f, &w) in mesh.faces.iter().zip(&areas) {
         let (a, b, d) = (v[f[0] as usize], v[f[1] as usize], v[f[2] as usize]);
-        let w = triangle_area(a, b, d);
         area += w;
         for k in 0..3 {
             c[k] += w * (a[k] + b[k] + d[k]) / 3.0;
@@ -167,9 +173,8 @@ pub fn canonical_pose(mesh: &Mesh) -> (Mesh, Frame) {
         *x /= area;
     }
     let mut cov = [[0.0f64; 3]; 3];
-    for f in &mesh.faces {
+    for (f, &w) in mesh.faces.iter().zip(&areas) {
         let p = [v[f[0] as usize], v[f[1] as usize], v[f[2] as usize]].map(|q| sub(q, c));
-        let w = triangle_area(v[f[0] as usize], v[f[1] as usize], v[f[2] as usize]);
         // exact second moment of a triangle: (Σ p_i p_iᵀ + (Σ p_i)(Σ p_i)ᵀ)/12
         let s = [0, 1, 2].map(|k| p[0][k] + p[1][k] + p[2][k]);
         for i in 0..3 {
@@ -189,8 +194,8 @@ pub fn canonical_pose(mesh: &Mesh) -> (Mesh, Frame) {
         let skew: f64 = mesh
             .faces
             .iter()
-            .map(|f| {
-                let w = triangle_area(v[f[0] as usize], v[f[1] as usize], v[f[2] as usize]);
+            .zip(&areas)
+            .map(|(f, &w)| {
                 let m = [0, 1, 2]
                     .map(|i| dot(sub(v[f[i] as usize], c), *e))
                     .iter()
@@ -329,24 +334,14 @@ fn symmetric_eigen3(mut a: [[f64; 3]; 3]) -> ([f64; 3], [[f64; 3]; 3]) {
     (vals, vecs)
 }
 
-fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
 fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
 fn diagonal(v: &[[f64; 3]]) -> f64 {
-    let mut lo = [f64::INFINITY; 3];
-    let mut hi = [f64::NEG_INFINITY; 3];
-    for p in v {
-        for k in 0..3 {
-            lo[k] = lo[k].min(p[k]);
-            hi[k] = hi[k].max(p[k]);
-        }
-    }
-    (0..3).map(|k| (hi[k] - lo[k]).powi(2)).sum::<f64>().sqrt()
+    bounding_box(v).map_or(0.0, |(lo, hi)| {
+        (0..3).map(|k| (hi[k] - lo[k]).powi(2)).sum::<f64>().sqrt()
+    })
 }
 
 fn dist2(a: [f64; 3], b: [f64; 3]) -> f64 {
@@ -369,12 +364,17 @@ fn find(parent: &mut [u32], mut x: u32) -> u32 {
 /// a small hole inside one surface stays as it is, and no interior detail
 /// finer than the tolerance is touched.
 pub fn close_gaps(mesh: &Mesh, tolerance: f64) -> (Mesh, usize) {
+    let (label, _) = connected_components(mesh.vertices.len(), &mesh.faces);
+    close_gaps_between(mesh, tolerance, &label)
+}
+
+/// [`close_gaps`] given the component `label` of each vertex.
+fn close_gaps_between(mesh: &Mesh, tolerance: f64, label: &[u32]) -> (Mesh, usize) {
     let n = mesh.vertices.len();
     let tol = tolerance * diagonal(&mesh.vertices);
     if !(tol > 0.0) || n == 0 {
         return (mesh.clone(), 0);
     }
-    let (label, _) = connected_components(n, &mesh.faces);
     // boundary edges: used by exactly one face
     let mut edges: Vec<(u32, u32)> = Vec::with_capacity(mesh.faces.len() * 3);
     for f in &mesh.faces {
@@ -460,24 +460,11 @@ pub fn close_gaps(mesh: &Mesh, tolerance: f64) -> (Mesh, usize) {
     (compact(&mesh.vertices, faces), welded)
 }
 
-/// Keeps the referenced vertices only (in order of first use).
-fn compact(vertices: &[[f64; 3]], mut faces: Vec<[u32; 3]>) -> Mesh {
-    let mut map = vec![u32::MAX; vertices.len()];
-    let mut out = Vec::new();
-    for f in faces.iter_mut() {
-        for x in f.iter_mut() {
-            let m = &mut map[*x as usize];
-            if *m == u32::MAX {
-                *m = out.len() as u32;
-                out.push(vertices[*x as usize]);
-            }
-            *x = *m;
-        }
-    }
-    Mesh {
-        vertices: out,
-        faces,
-    }
+/// The mesh of `faces` over the vertices they use (kept in their order, so
+/// a canonically ordered mesh stays so): `repair`'s compaction.
+fn compact(vertices: &[[f64; 3]], faces: Vec<[u32; 3]>) -> Mesh {
+    let (vertices, faces, _) = crate::repair::compact(vertices, faces);
+    Mesh { vertices, faces }
 }
 
 /// Simplifies to at most `max_vertices` vertices (about). Returns the mesh
@@ -683,17 +670,6 @@ fn split_face(f: [u32; 3], m: [Option<u32>; 3], v: &[[f64; 3]], out: &mut Vec<[u
             out.push([m01, m12, m20]);
         }
     }
-}
-
-fn triangle_area(a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> f64 {
-    let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-    let w = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
-    let x = [
-        u[1] * w[2] - u[2] * w[1],
-        u[2] * w[0] - u[0] * w[2],
-        u[0] * w[1] - u[1] * w[0],
-    ];
-    0.5 * (x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt()
 }
 
 #[cfg(test)]
