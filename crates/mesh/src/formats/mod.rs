@@ -108,6 +108,15 @@ impl<'a> Lines<'a> {
     /// The next line that holds anything but whitespace and comments, split
     /// into whitespace-separated tokens.
     pub(crate) fn next_tokens(&mut self) -> Option<Vec<&'a [u8]>> {
+        let mut tokens = Vec::new();
+        self.next_tokens_into(&mut tokens).then_some(tokens)
+    }
+
+    /// [`Lines::next_tokens`] into a buffer the caller reuses (`out` is
+    /// cleared first): no allocation per line on files of millions of
+    /// lines. Returns false at the end of the input.
+    pub(crate) fn next_tokens_into(&mut self, out: &mut Vec<&'a [u8]>) -> bool {
+        out.clear();
         while !self.rest.is_empty() {
             let (mut line, taken) = split_line(self.rest);
             self.rest = &self.rest[taken..];
@@ -115,15 +124,15 @@ impl<'a> Lines<'a> {
             if let Some(hash) = line.iter().position(|&c| c == b'#') {
                 line = &line[..hash];
             }
-            let tokens: Vec<&[u8]> = line
-                .split(|c| c.is_ascii_whitespace())
-                .filter(|t| !t.is_empty())
-                .collect();
-            if !tokens.is_empty() {
-                return Some(tokens);
+            out.extend(
+                line.split(|c| c.is_ascii_whitespace())
+                    .filter(|t| !t.is_empty()),
+            );
+            if !out.is_empty() {
+                return true;
             }
         }
-        None
+        false
     }
 }
 

@@ -90,14 +90,15 @@ pub fn parse(bytes: &[u8], opts: &LoadOptions) -> Result<RawMesh, MeshError> {
         faces: Vec::with_capacity(bounded_capacity(nf, lines.remaining(), 8)),
         ..RawMesh::default()
     };
+    let mut t: Vec<&[u8]> = Vec::new();
     for i in 0..nv {
-        let t = lines.next_tokens().ok_or_else(|| {
-            MeshError::truncated(
+        if !lines.next_tokens_into(&mut t) {
+            return Err(MeshError::truncated(
                 F,
                 Location::Line(lines.line() + 1),
                 format!("file ends after {i} of {nv} vertices"),
-            )
-        })?;
+            ));
+        }
         if t.len() < 3 {
             return Err(MeshError::malformed(
                 F,
@@ -126,7 +127,9 @@ pub fn parse(bytes: &[u8], opts: &LoadOptions) -> Result<RawMesh, MeshError> {
                 format!("file ends after {face} of {nf} faces"),
             )
         };
-        let mut t = lines.next_tokens().ok_or_else(|| ends(&lines))?;
+        if !lines.next_tokens_into(&mut t) {
+            return Err(ends(&lines));
+        }
         let n = parse_u64(t[0]).ok_or_else(|| {
             MeshError::malformed(
                 F,

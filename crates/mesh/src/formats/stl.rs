@@ -88,7 +88,8 @@ fn parse_ascii(bytes: &[u8], opts: &LoadOptions) -> Result<RawMesh, MeshError> {
     let mut in_loop = false;
     let mut corners: Vec<u32> = Vec::new();
     let err = |line: usize, msg: String| MeshError::malformed(F, Location::Line(line), msg);
-    while let Some(t) = lines.next_tokens() {
+    let mut t: Vec<&[u8]> = Vec::new();
+    while lines.next_tokens_into(&mut t) {
         let line = lines.line();
         match t[0] {
             b"solid" => {
