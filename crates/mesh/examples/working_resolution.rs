@@ -26,7 +26,7 @@ fn main() {
         let (canonical, _) = canonical_pose(&loaded.mesh);
         let frame_s = t.elapsed().as_secs_f64();
         let t = Instant::now();
-        let (simplified, _) = simplify(&canonical, opts.max_vertices);
+        let (simplified, _how) = simplify(&canonical, opts.max_vertices);
         let simplify_s = t.elapsed().as_secs_f64();
         let t = Instant::now();
         let (work, report) = working_mesh(&loaded.mesh, &opts);

@@ -71,7 +71,9 @@ pub struct ResolutionReport {
     pub components_after: usize,
     /// Vertices welded into another by gap closing.
     pub gap_vertices_welded: usize,
-    /// "none", "simplified", "simplified_sloppy" or "refined".
+    /// "none", "simplified", "simplified_clustered" (vertex clustering to
+    /// [`CLUSTER_TO`] × the band's top, then edge collapse), "simplified_sloppy"
+    /// (vertex clustering only) or "refined".
     pub action: String,
     pub ms: f64,
 }
@@ -102,14 +104,9 @@ pub fn working_mesh(mesh: &Mesh, opts: &ResolutionOptions) -> (Mesh, ResolutionR
     };
     let n = work.vertices.len();
     if opts.max_vertices > 0 && n > opts.max_vertices {
-        let (m, sloppy) = simplify(&work, opts.max_vertices);
+        let (m, how) = simplify(&work, opts.max_vertices);
         work = m;
-        report.action = if sloppy {
-            "simplified_sloppy"
-        } else {
-            "simplified"
-        }
-        .into();
+        report.action = how.as_str().into();
     } else if opts.min_vertices > 0 && n < opts.min_vertices {
         work = refine(&work, opts.min_vertices);
         report.action = "refined".into();
@@ -259,20 +256,23 @@ fn canonical_order(mesh: Mesh) -> Mesh {
         .iter()
         .map(|p| p.map(|x| (x * 1e9).round() as i64))
         .collect();
-    let mut order: Vec<u32> = (0..n as u32).collect();
-    order.sort_unstable_by(|&a, &b| {
-        let (pa, pb) = (&mesh.vertices[a as usize], &mesh.vertices[b as usize]);
-        keys[a as usize]
-            .cmp(&keys[b as usize])
+    // the keys sit in the sorted array (not behind an index), so the sort
+    // walks memory in order; exact coordinates only break rare key ties
+    let mut keyed: Vec<([i64; 3], u32)> = (0..n as u32).map(|i| (keys[i as usize], i)).collect();
+    drop(keys);
+    keyed.sort_unstable_by(|a, b| {
+        a.0.cmp(&b.0)
             .then_with(|| {
+                let (pa, pb) = (&mesh.vertices[a.1 as usize], &mesh.vertices[b.1 as usize]);
                 pa.iter()
                     .zip(pb)
                     .fold(std::cmp::Ordering::Equal, |o, (x, y)| {
                         o.then(x.total_cmp(y))
                     })
             })
-            .then(a.cmp(&b))
+            .then(a.1.cmp(&b.1))
     });
+    let order: Vec<u32> = keyed.into_iter().map(|(_, i)| i).collect();
     let mut rank = vec![0u32; n];
     for (r, &i) in order.iter().enumerate() {
         rank[i as usize] = r as u32;
@@ -287,7 +287,7 @@ fn canonical_order(mesh: Mesh) -> Mesh {
             [g[m], g[(m + 1) % 3], g[(m + 2) % 3]]
         })
         .collect();
-    faces.sort_unstable();
+    crate::topology::sort_by_leading_vertex(&mut faces, n, |f| f[0]);
     Mesh { vertices, faces }
 }
 
@@ -467,16 +467,56 @@ fn compact(vertices: &[[f64; 3]], faces: Vec<[u32; 3]>) -> Mesh {
     Mesh { vertices, faces }
 }
 
+/// How [`simplify`] reached the band.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Simplified {
+    /// the mesh was already within the band
+    Unchanged,
+    /// quadric-error edge collapse
+    Collapsed,
+    /// vertex clustering to [`CLUSTER_TO`] × the target, then edge collapse
+    ClusteredThenCollapsed,
+    /// vertex clustering alone (collapses could not reach the band)
+    Sloppy,
+}
+
+impl Simplified {
+    /// The name stored in [`ResolutionReport::action`].
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Simplified::Unchanged => "none",
+            Simplified::Collapsed => "simplified",
+            Simplified::ClusteredThenCollapsed => "simplified_clustered",
+            Simplified::Sloppy => "simplified_sloppy",
+        }
+    }
+}
+
+/// Above `CLUSTER_ABOVE` × the target vertex count, a vertex-clustering pass
+/// first brings the mesh to `CLUSTER_TO` × the target. Edge collapse costs
+/// about 1.4 µs per input vertex (5.6 s on a 2M-vertex torus) while
+/// clustering is linear and cheap (0.36 s there); clustering first, then
+/// collapsing 64k vertices, took 1.04 s in all. Clustering merges what lies
+/// within one grid cell, about 1/16 of the final edge length squared in
+/// area, so the detail it can join is far below what the working mesh
+/// resolves anyway; meshes of up to 32 × the band (all of the benchmark's)
+/// never see it.
+pub const CLUSTER_ABOVE: usize = 32;
+/// See [`CLUSTER_ABOVE`].
+pub const CLUSTER_TO: usize = 16;
+
 /// Simplifies to at most `max_vertices` vertices (about). Returns the mesh
-/// and whether vertex clustering had to be used.
+/// and how it was done.
 ///
 /// Quadric-error edge collapse keeps the original positions of the vertices
 /// it keeps (f64, untouched); meshoptimizer sees them as f32 relative to the
-/// bounding-box centre, so models far from the origin lose nothing.
-pub fn simplify(mesh: &Mesh, max_vertices: usize) -> (Mesh, bool) {
+/// bounding-box centre, so models far from the origin lose nothing. Vertex
+/// clustering (meshoptimizer's sloppy simplifier) also keeps original
+/// vertices, one per cell.
+pub fn simplify(mesh: &Mesh, max_vertices: usize) -> (Mesh, Simplified) {
     let n = mesh.vertices.len();
     if n <= max_vertices || mesh.faces.is_empty() {
-        return (mesh.clone(), false);
+        return (mesh.clone(), Simplified::Unchanged);
     }
     let mut lo = [f64::INFINITY; 3];
     let mut hi = [f64::NEG_INFINITY; 3];
@@ -492,12 +532,30 @@ pub fn simplify(mesh: &Mesh, max_vertices: usize) -> (Mesh, bool) {
         .iter()
         .map(|p| [0, 1, 2].map(|k| (p[k] - c[k]) as f32))
         .collect();
-    let indices: Vec<u32> = mesh.faces.iter().flatten().copied().collect();
+    let mut indices: Vec<u32> = mesh.faces.iter().flatten().copied().collect();
     // meshoptimizer asserts (aborts) on index_count % 3 != 0, an index out of
     // range or a target above the index count: all hold by construction (a
-    // clean mesh, target ≤ count).
-    let mut target_faces = (mesh.faces.len() as f64 * max_vertices as f64 / n as f64) as usize;
-    let mut sloppy = false;
+    // clean mesh, target ≤ count; the clustered indices are whole triangles
+    // of the same vertices).
+    let faces_per_vertex = mesh.faces.len() as f64 / n as f64;
+    let mut how = Simplified::Collapsed;
+    if n > CLUSTER_ABOVE * max_vertices {
+        let target = ((faces_per_vertex * (CLUSTER_TO * max_vertices) as f64) as usize * 3)
+            .clamp(12, indices.len());
+        let clustered =
+            meshopt::simplify_sloppy_decoder(&indices, &positions, target, f32::MAX, None);
+        let clustered: Vec<u32> = clustered
+            .chunks_exact(3)
+            .filter(|t| t[0] != t[1] && t[1] != t[2] && t[2] != t[0])
+            .flatten()
+            .copied()
+            .collect();
+        if clustered.len() >= 12 {
+            indices = clustered;
+            how = Simplified::ClusteredThenCollapsed;
+        }
+    }
+    let mut target_faces = (faces_per_vertex * max_vertices as f64) as usize;
     let mut out = mesh.clone();
     for attempt in 0..4 {
         let target = (3 * target_faces.max(4)).min(indices.len());
@@ -511,7 +569,7 @@ pub fn simplify(mesh: &Mesh, max_vertices: usize) -> (Mesh, bool) {
                 None,
             )
         } else {
-            sloppy = true;
+            how = Simplified::Sloppy;
             meshopt::simplify_sloppy_decoder(&indices, &positions, target, f32::MAX, None)
         };
         let mut faces: Vec<[u32; 3]> = result
@@ -532,13 +590,13 @@ pub fn simplify(mesh: &Mesh, max_vertices: usize) -> (Mesh, bool) {
         }
         out = compact(&mesh.vertices, faces);
         if out.vertices.len() <= max_vertices {
-            return (out, sloppy);
+            return (out, how);
         }
         // collapses blocked by topology: ask for fewer faces
         target_faces =
             (target_faces as f64 * max_vertices as f64 / out.vertices.len() as f64 * 0.95) as usize;
     }
-    (out, sloppy)
+    (out, how)
 }
 
 /// Refines until the mesh has about `min_vertices` vertices: each pass
@@ -768,10 +826,36 @@ mod tests {
             w.vertices.len()
         );
         assert!(closed_manifold(&w), "simplification broke the surface");
-        let (w, sloppy) = simplify(&s, 3000);
-        assert!(!sloppy);
+        let (w, how) = simplify(&s, 3000);
+        assert_eq!(how, Simplified::Collapsed);
         let a = total_area(&w);
         assert!((a - 4.0 * std::f64::consts::PI).abs() < 0.05, "area {a}");
+        assert!(w
+            .vertices
+            .iter()
+            .all(|p| ((p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt() - 1.0).abs() < 1e-9));
+    }
+
+    #[test]
+    fn a_very_dense_sphere_is_clustered_first_then_collapsed() {
+        // 40,962 vertices against a band top of 1000: over CLUSTER_ABOVE ×
+        let s = shapes::icosphere(1.0, 6);
+        let opts = ResolutionOptions {
+            max_vertices: 1000,
+            ..Default::default()
+        };
+        let (w, r) = working_mesh(&s, &opts);
+        assert_eq!(r.action, "simplified_clustered");
+        assert!(
+            w.vertices.len() <= 1000 && w.vertices.len() > 600,
+            "{}",
+            w.vertices.len()
+        );
+        assert!(closed_manifold(&w), "clustering broke the surface");
+        assert_eq!(r.components_after, 1);
+        let a = total_area(&w);
+        assert!((a - 4.0 * std::f64::consts::PI).abs() < 0.1, "area {a}");
+        // the kept vertices are original ones, on the sphere
         assert!(w
             .vertices
             .iter()
