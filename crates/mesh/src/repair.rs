@@ -139,6 +139,10 @@ pub fn repair(raw: RawMesh, opts: &RepairOptions) -> Result<(Mesh, RepairReport)
     // Laplacian clamps their cotangents.
     let min_area = (1e-12 * diagonal).powi(2);
     let mut valid = Vec::with_capacity(faces.len());
+    // collinear corners: a T-junction filler or a sliver far beyond what any
+    // Laplacian resolves; removed, and the face across its longest edge is
+    // split at its middle corner so that no crack opens (below)
+    let mut collinear: Vec<[u32; 3]> = Vec::new();
     for f in faces {
         if f[0] == f[1] || f[1] == f[2] || f[0] == f[2] {
             report.degenerate_faces += 1;
@@ -151,6 +155,12 @@ pub fn repair(raw: RawMesh, opts: &RepairOptions) -> Result<(Mesh, RepairReport)
         );
         if area.is_nan() || area <= min_area {
             report.zero_area_faces += 1;
+            continue;
+        }
+        let longest = longest_edge_squared(&vertices, f);
+        if area <= COLLINEAR * longest {
+            report.zero_area_faces += 1;
+            collinear.push(f);
             continue;
         }
         valid.push(f);
@@ -167,7 +177,7 @@ pub fn repair(raw: RawMesh, opts: &RepairOptions) -> Result<(Mesh, RepairReport)
             (k, i as u32)
         })
         .collect();
-    keys.sort_unstable();
+    crate::topology::sort_by_leading_vertex(&mut keys, vertices.len(), |k| k.0[0]);
     let mut duplicate = vec![false; valid.len()];
     for w in keys.windows(2) {
         if w[0].0 == w[1].0 {
@@ -183,6 +193,9 @@ pub fn repair(raw: RawMesh, opts: &RepairOptions) -> Result<(Mesh, RepairReport)
             kept.push(f);
         }
     }
+    if !collinear.is_empty() {
+        close_collinear(&vertices, &collinear, &mut kept);
+    }
     if kept.is_empty() {
         return Err(MeshError::AllDegenerate { faces: input_faces });
     }
@@ -196,6 +209,76 @@ pub fn repair(raw: RawMesh, opts: &RepairOptions) -> Result<(Mesh, RepairReport)
         report.orientation_conflicts = conflicts;
     }
     Ok((Mesh { vertices, faces }, report))
+}
+
+/// A face whose area is at most this times its longest edge squared has
+/// collinear corners: its height is under 2e-6 of that edge, the rounding
+/// of f32 coordinates (STL, most glTF) of a design-collinear triple. Kept,
+/// such faces give vertex areas 10⁻⁷ of their neighbours' and cotangents
+/// of 10⁶, and refinement multiplies them; they made most of the solves
+/// on real CAD files unverifiable.
+pub const COLLINEAR: f64 = 1e-6;
+
+fn longest_edge_squared(v: &[[f64; 3]], f: [u32; 3]) -> f64 {
+    (0..3)
+        .map(|k| {
+            let d = sub(v[f[k] as usize], v[f[(k + 1) % 3] as usize]);
+            d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+        })
+        .fold(0.0, f64::max)
+}
+
+/// For each collinear face (a, c, b) with longest edge ab, splits the one
+/// kept face across ab at c, so that the surface stays closed where the
+/// collinear face filled a T-junction (c lies on ab up to rounding: the
+/// foot of the height on the longest edge is inside it). A face is split
+/// at most once; collinear faces with no single partner are just dropped.
+fn close_collinear(vertices: &[[f64; 3]], collinear: &[[u32; 3]], kept: &mut Vec<[u32; 3]>) {
+    let key = |a: u32, b: u32| (a.min(b), a.max(b));
+    let mut wanted: HashMap<(u32, u32), Vec<usize>> = HashMap::new();
+    let mut splits: Vec<((u32, u32), u32)> = Vec::with_capacity(collinear.len());
+    for &f in collinear {
+        let k = (0..3)
+            .max_by(|&i, &j| {
+                let li = sub(vertices[f[i] as usize], vertices[f[(i + 1) % 3] as usize]);
+                let lj = sub(vertices[f[j] as usize], vertices[f[(j + 1) % 3] as usize]);
+                let n2 = |d: [f64; 3]| d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                n2(li).total_cmp(&n2(lj))
+            })
+            .unwrap_or(0);
+        let e = key(f[k], f[(k + 1) % 3]);
+        wanted.entry(e).or_default();
+        splits.push((e, f[(k + 2) % 3]));
+    }
+    for (i, f) in kept.iter().enumerate() {
+        for k in 0..3 {
+            if let Some(list) = wanted.get_mut(&key(f[k], f[(k + 1) % 3])) {
+                list.push(i);
+            }
+        }
+    }
+    let mut used = vec![false; kept.len()];
+    let mut added = Vec::new();
+    for (e, c) in splits {
+        let list = &wanted[&e];
+        if list.len() != 1 || used[list[0]] {
+            continue;
+        }
+        let i = list[0];
+        let f = kept[i];
+        if f.contains(&c) {
+            continue;
+        }
+        // f's directed edge on {a, b}: u → v, with w the third corner
+        let k = (0..3)
+            .find(|&k| key(f[k], f[(k + 1) % 3]) == e)
+            .unwrap_or(0);
+        let (u, v, w) = (f[k], f[(k + 1) % 3], f[(k + 2) % 3]);
+        used[i] = true;
+        kept[i] = [u, c, w];
+        added.push([c, v, w]);
+    }
+    kept.extend(added);
 }
 
 /// Drops vertices no face uses and renumbers the rest in their old order.
@@ -372,7 +455,10 @@ fn reorient(faces: &mut [[u32; 3]]) -> (usize, usize) {
     let edges = edge_faces(faces);
     // Adjacency across manifold edges: (neighbour, whether the two faces use
     // the edge in the same direction, i.e. disagree).
-    let mut adj: Vec<Vec<(u32, bool)>> = vec![Vec::new(); faces.len()];
+    // A face has three edges, so at most three manifold neighbours: a flat
+    // array (one allocation, not one per face).
+    let mut adj: Vec<[(u32, bool); 3]> = vec![[(u32::MAX, false); 3]; faces.len()];
+    let mut degree: Vec<u8> = vec![0; faces.len()];
     for e in &edges {
         if let EdgeUse::Manifold {
             a,
@@ -382,8 +468,15 @@ fn reorient(faces: &mut [[u32; 3]]) -> (usize, usize) {
         } = *e
         {
             let disagree = a_forward == b_forward;
-            adj[a as usize].push((b, disagree));
-            adj[b as usize].push((a, disagree));
+            for (x, y) in [(a, b), (b, a)] {
+                let d = &mut degree[x as usize];
+                // a face repeating a vertex could list one edge twice; the
+                // repair drops such faces first, but never index past 3
+                if (*d as usize) < 3 {
+                    adj[x as usize][*d as usize] = (y, disagree);
+                    *d += 1;
+                }
+            }
         }
     }
     let mut flip: Vec<Option<bool>> = vec![None; faces.len()];
@@ -399,7 +492,7 @@ fn reorient(faces: &mut [[u32; 3]]) -> (usize, usize) {
         let mut component = vec![start];
         while let Some(f) = queue.pop_front() {
             let ff = flip[f] == Some(true);
-            for &(g, disagree) in &adj[f] {
+            for &(g, disagree) in &adj[f][..degree[f] as usize] {
                 let want = ff ^ disagree;
                 match flip[g as usize] {
                     None => {
@@ -482,6 +575,52 @@ mod tests {
         assert_eq!(report.unreferenced_vertices, 2);
         assert_eq!(mesh.vertices.len(), 4);
         assert_eq!(mesh.faces.len(), 2);
+    }
+
+    #[test]
+    fn a_collinear_t_junction_filler_goes_and_its_neighbour_is_split() {
+        // a 2 × 2 square, and a zero-width filler (0, 4, 1) along its bottom
+        // edge, whose middle corner 4 lies on that edge up to f32 rounding
+        let v = vec![
+            [0.0, 0.0, 0.0],
+            [2.0, 0.0, 0.0],
+            [2.0, 2.0, 0.0],
+            [0.0, 2.0, 0.0],
+            [1.0, 1e-7, 0.0],
+        ];
+        let (m, r) = repair(soup(v, vec![[0, 1, 2], [0, 2, 3], [0, 4, 1]]), &opts()).unwrap();
+        assert_eq!(r.zero_area_faces, 1);
+        assert_eq!(m.vertices.len(), 5, "the T-junction's corner stays");
+        assert_eq!(
+            m.faces.len(),
+            3,
+            "the face across the filler is split in two"
+        );
+        let area: f64 = m
+            .faces
+            .iter()
+            .map(|f| {
+                triangle_area(
+                    m.vertices[f[0] as usize],
+                    m.vertices[f[1] as usize],
+                    m.vertices[f[2] as usize],
+                )
+            })
+            .sum();
+        assert!((area - 4.0).abs() < 1e-6, "area {area}");
+        // every face keeps the square's orientation (+z normals)
+        for f in &m.faces {
+            let (a, b, c) = (
+                m.vertices[f[0] as usize],
+                m.vertices[f[1] as usize],
+                m.vertices[f[2] as usize],
+            );
+            let z = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
+            assert!(z > 0.0, "{f:?} flipped");
+        }
+        // no crack: the bottom edge is now 0–4–1, each piece used once
+        let edges = crate::topology::edge_faces(&m.faces);
+        assert!(edges.iter().all(|e| !matches!(e, EdgeUse::NonManifold)));
     }
 
     #[test]
