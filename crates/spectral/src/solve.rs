@@ -181,6 +181,9 @@ pub struct SolveReport {
     pub residual: f64,
     /// max normwise backward error (the reference's measure)
     pub backward_error: f64,
+    /// max componentwise backward error (see
+    /// [`crate::verify::COMPONENTWISE_BACKWARD_TOLERANCE`])
+    pub componentwise_backward_error: f64,
     /// per returned pair (ascending λ): the residual measure of `residual`
     pub pair_residuals: Vec<f64>,
     /// max |ΦᵀMΦ − I|
@@ -191,7 +194,9 @@ pub struct SolveReport {
     pub inertia_below: usize,
     /// computed eigenvalues below τ (equal to `inertia_below` when verified)
     pub computed_below: usize,
-    /// true when inertia, residual ≤ 1e-8 and orthonormality ≤ 1e-10 hold
+    /// true when the inertia count matches, orthonormality ≤ 1e-10, and every
+    /// pair has residual ≤ 1e-8 or componentwise backward error ≤ 1e-12
+    /// ([`crate::verify::Quality::pair_passes`])
     pub verified: bool,
     /// Krylov restarts, summed over runs
     pub iterations: usize,
@@ -620,15 +625,20 @@ pub fn solve_eigen(
     rep.residual = q.residuals.iter().cloned().fold(0.0, f64::max);
     rep.pair_residuals = idx.iter().map(|&i| q.residuals[i]).collect();
     rep.backward_error = q.backward_errors.iter().cloned().fold(0.0, f64::max);
+    rep.componentwise_backward_error = q
+        .componentwise_backward_errors
+        .iter()
+        .cloned()
+        .fold(0.0, f64::max);
+    let pairs_pass = (0..k).all(|c| q.pair_passes(c));
     rep.orthonormality = q.orthonormality;
     rep.verify_s += tv.elapsed().as_secs_f64();
     rep.tau /= area_scale;
     rep.k = k;
     rep.block = block;
     rep.max_basis = if use_dense { n } else { max_basis };
-    rep.verified = rep.inertia_below == rep.computed_below
-        && rep.residual <= 1e-8
-        && rep.orthonormality <= 1e-10;
+    rep.verified =
+        rep.inertia_below == rep.computed_below && pairs_pass && rep.orthonormality <= 1e-10;
 
     // sign convention, then pad to all vertices
     let nv = lb.n_vertices();

@@ -19,8 +19,37 @@ pub struct Quality {
     /// per pair normwise backward error ‖Lφ − λMφ‖ / ((‖L‖₁ + |λ| max M)‖φ‖)
     /// (the reference implementation's measure)
     pub backward_errors: Vec<f64>,
+    /// per pair componentwise backward error
+    /// max_i |Lφ − λMφ|_i / (|L||φ| + |λ|M|φ|)_i (Arioli, Demmel and Duff
+    /// 1989): the smallest ω such that (λ, φ) is an exact eigenpair of a
+    /// pencil whose every entry (each cotangent weight, each vertex area)
+    /// is within ω of the assembled one, relative to itself
+    pub componentwise_backward_errors: Vec<f64>,
     /// max |ΦᵀMΦ − I|
     pub orthonormality: f64,
+}
+
+/// A pair passes when its residual is small relative to |λ|‖Mφ‖ + ‖Lφ‖,
+/// or, where rounding alone prevents that, when it is exact for the
+/// pencil with every entry perturbed by at most this much (relative).
+///
+/// On meshes with needle triangles (CAD exports) the lumped masses span
+/// 12+ orders of magnitude; evaluating Lφ − λMφ in floating point then
+/// leaves a residual of eps·‖|L||φ|‖, which relative to ‖Lφ‖ of a smooth
+/// low mode is far above 1e-8 for every solver (the dense one included).
+/// A componentwise backward error of 1e-12 is ~4500 units of rounding per
+/// entry: far below the precision of the geometry the entries come from
+/// (f64 cotangents of coordinates that are often f32 in the file).
+pub const COMPONENTWISE_BACKWARD_TOLERANCE: f64 = 1e-12;
+/// See [`COMPONENTWISE_BACKWARD_TOLERANCE`].
+pub const RESIDUAL_TOLERANCE: f64 = 1e-8;
+
+impl Quality {
+    /// Whether pair `c` passes (see [`COMPONENTWISE_BACKWARD_TOLERANCE`]).
+    pub fn pair_passes(&self, c: usize) -> bool {
+        self.residuals[c] <= RESIDUAL_TOLERANCE
+            || self.componentwise_backward_errors[c] <= COMPONENTWISE_BACKWARD_TOLERANCE
+    }
 }
 
 /// Y = L X for the symmetric L given by its lower triangle.
@@ -125,6 +154,18 @@ pub fn check(
     let k = phi.ncols();
     let par = crate::factor::par_of(threads);
     let lphi = sym_spmm(lower, phi, threads);
+    // |L| |φ|: the scale of the rounding in each row of Lφ
+    let abs_lower = {
+        let mut a = lower.clone();
+        for v in a.val_mut() {
+            *v = v.abs();
+        }
+        a
+    };
+    let abs_phi = Mat::<f64>::from_fn(n, k, |i, c| phi[(i, c)].abs());
+    let alphi = sym_spmm(&abs_lower, abs_phi.as_ref(), threads);
+    drop(abs_phi);
+    drop(abs_lower);
     let nl1 = norm1_sym(lower);
     let mmax = mass.iter().cloned().fold(0.0, f64::max);
     let mut q = Quality::default();
@@ -142,10 +183,20 @@ pub fn check(
         }
         let lam = ptlp / ptmp;
         let mut r2 = 0.0;
+        let mut omega = 0.0f64;
         for i in 0..n {
             let r = lphi[(i, c)] - lam * mass[i] * phi[(i, c)];
             r2 += r * r;
+            if r != 0.0 {
+                let scale = alphi[(i, c)] + lam.abs() * mass[i] * phi[(i, c)].abs();
+                omega = omega.max(if scale > 0.0 {
+                    r.abs() / scale
+                } else {
+                    f64::INFINITY
+                });
+            }
         }
+        q.componentwise_backward_errors.push(omega);
         let (r, nlp, nmp, np) = (r2.sqrt(), nlp.sqrt(), nmp.sqrt(), np.sqrt());
         let denom = (lam.abs() * nmp + nlp).max(1e-6 * nl1 * np);
         q.rayleigh.push(lam);
@@ -153,6 +204,7 @@ pub fn check(
         q.backward_errors.push(r / ((nl1 + lam.abs() * mmax) * np));
     }
     drop(lphi);
+    drop(alphi);
     let mphi = Mat::<f64>::from_fn(n, k, |i, c| mass[i] * phi[(i, c)]);
     let mut g = Mat::<f64>::zeros(k, k);
     matmul(
