@@ -23,7 +23,8 @@ pub use library::{
 };
 pub use pipeline::{
     check_model, check_size, load_model, process, process_loaded, reencode, solve_verified, Loaded,
-    PipelineParams, Processed, EIGEN_RETRIES, EIGEN_UNVERIFIED,
+    PipelineParams, Processed, EIGEN_INTRINSIC_FALLBACKS, EIGEN_RETRIES, EIGEN_UNVERIFIED,
+    FALLBACK_ATTEMPT_OFFSET,
 };
 pub use ranking::{BagNormalization, RankingParams};
 pub use worker::{Listener, Worker, WorkerConfig};

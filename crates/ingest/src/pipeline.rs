@@ -222,7 +222,32 @@ pub fn process_loaded(model: Loaded, params: &PipelineParams) -> Result<Processe
     stage(&mut stages, "laplacian", t);
     let t = Instant::now();
     let k = params.eigenpairs.min(n - 1).max(need);
-    let (basis, report, eigen_attempts) = solve_verified(&lb, k, params.threads)?;
+    let mut outcome = try_solves(&lb, k, params.threads, false)?;
+    if let Err(reason) = &outcome {
+        if !params.laplacian.intrinsic_delaunay {
+            // The cotangent weights of needle triangles (CAD exports, badly
+            // refined fans) can make the pencil too ill-conditioned to
+            // verify; the intrinsic Delaunay triangulation of the same
+            // surface (same geometry, the same operator in the limit,
+            // non-negative weights) usually is not. Logged and counted, and
+            // the shape's attempt count says it (FALLBACK_ATTEMPT_OFFSET).
+            EIGEN_INTRINSIC_FALLBACKS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            tracing::warn!(
+                vertices = n,
+                k,
+                previous = %reason,
+                "eigen solve not verified on the cotangent Laplacian, retrying on the intrinsic Delaunay one"
+            );
+            let opts = LaplacianOptions {
+                intrinsic_delaunay: true,
+                ..params.laplacian.options()
+            };
+            let lb = LaplaceBeltrami::assemble(&work.vertices, &work.faces, &opts)?;
+            outcome = try_solves(&lb, k, params.threads, true)?
+                .map(|(basis, report, a)| (basis, report, a + FALLBACK_ATTEMPT_OFFSET));
+        }
+    }
+    let (basis, report, eigen_attempts) = outcome.map_err(unverified)?;
     stage(&mut stages, "eigen", t);
 
     let t = Instant::now();
@@ -315,10 +340,12 @@ pub static EIGEN_UNVERIFIED: std::sync::atomic::AtomicU64 = std::sync::atomic::A
 /// The k smallest eigenpairs, verified, or an error: never an unverified
 /// spectrum in silence.
 ///
-/// A failed or unverified solve (inertia count, residual above 1e-8,
-/// orthonormality) is retried on one thread with another start block, a
-/// shift farther below the spectrum and twice the restarts, then, for
-/// problems of up to 3,000 unknowns, by the dense solver. Each retry is
+/// A failed or unverified solve (inertia count, residual above 1e-8 where
+/// the componentwise backward error is also above 1e-12, orthonormality)
+/// is retried on one thread with another start block, a shift farther
+/// below the spectrum and twice the restarts, then, for problems of up to
+/// 3,000 unknowns, by the dense solver ([`process_loaded`] then tries the
+/// intrinsic Delaunay Laplacian). Each retry is
 /// logged and counted ([`EIGEN_RETRIES`], exported by `/metrics`). Output:
 /// the basis, the report of the verified solve and the number of solves.
 pub fn solve_verified(
@@ -326,6 +353,39 @@ pub fn solve_verified(
     k: usize,
     threads: usize,
 ) -> Result<(Eigenbasis, SolveReport, u32), PipelineError> {
+    try_solves(lb, k, threads, false)?.map_err(unverified)
+}
+
+/// Laplacians rebuilt on the intrinsic Delaunay triangulation after every
+/// solve on the cotangent Laplacian stayed unverified (see
+/// [`process_loaded`]).
+pub static EIGEN_INTRINSIC_FALLBACKS: std::sync::atomic::AtomicU64 =
+    std::sync::atomic::AtomicU64::new(0);
+
+/// A shape's `eigen_attempts` above this count were solved on the
+/// intrinsic Delaunay Laplacian after the cotangent one's (at most 3)
+/// attempts failed: 11, 12 and 13 are its first, second and third.
+pub const FALLBACK_ATTEMPT_OFFSET: u32 = 10;
+
+/// Counts, logs and reports a problem that stayed unverified.
+fn unverified(reason: String) -> PipelineError {
+    EIGEN_UNVERIFIED.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    tracing::error!(reason = %reason, "eigen solve could not be verified");
+    PipelineError::Unverified(reason)
+}
+
+/// The attempts of [`solve_verified`] on one Laplacian: `Ok(Ok(..))` the
+/// first verified one and the solves it took, `Ok(Err(reason))` when none
+/// verified (not yet counted as unverified: the caller may try another
+/// Laplacian). `retry`: an earlier Laplacian of the same mesh failed, so
+/// every solve here counts as a retry.
+#[allow(clippy::type_complexity)]
+fn try_solves(
+    lb: &LaplaceBeltrami,
+    k: usize,
+    threads: usize,
+    retry: bool,
+) -> Result<Result<(Eigenbasis, SolveReport, u32), String>, PipelineError> {
     use std::sync::atomic::Ordering::Relaxed;
     let base = EigenOptions {
         count: EigenCount::Fixed(k),
@@ -356,8 +416,10 @@ pub fn solve_verified(
         if matches!(opts.method, heatseek_spectral::Method::Dense) && n > 3000 {
             continue;
         }
-        if i > 0 {
+        if i > 0 || retry {
             EIGEN_RETRIES.fetch_add(1, Relaxed);
+        }
+        if i > 0 {
             tracing::warn!(
                 attempt = i + 1,
                 vertices = n,
@@ -368,12 +430,13 @@ pub fn solve_verified(
         }
         match solve_eigen(lb, opts) {
             Ok((basis, report)) if report.verified => {
-                return Ok((basis, report, i as u32 + 1));
+                return Ok(Ok((basis, report, i as u32 + 1)));
             }
             Ok((_, report)) => {
                 last = Some(format!(
-                    "residual {:.1e}, orthonormality {:.1e}, {} eigenvalues below τ by inertia, {} computed",
+                    "residual {:.1e}, componentwise backward error {:.1e}, orthonormality {:.1e}, {} eigenvalues below τ by inertia, {} computed",
                     report.residual,
+                    report.componentwise_backward_error,
                     report.orthonormality,
                     report.inertia_below,
                     report.computed_below
@@ -385,10 +448,7 @@ pub fn solve_verified(
             Err(e) => return Err(e.into()),
         }
     }
-    EIGEN_UNVERIFIED.fetch_add(1, Relaxed);
-    let reason = last.unwrap_or_default();
-    tracing::error!(vertices = n, k, reason = %reason, "eigen solve could not be verified");
-    Err(PipelineError::Unverified(reason))
+    Ok(Err(last.unwrap_or_default()))
 }
 
 impl Processed {

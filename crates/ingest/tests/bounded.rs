@@ -325,3 +325,67 @@ fn cut_shapes_find_their_unbroken_shape_not_each_other() {
         assert_eq!(similar.matches[0].id, ids[i], "{}", meshes[unbroken + i].0);
     }
 }
+
+/// A CAD-style cylinder, 1000 long and 1 wide: 128 sides as full-length
+/// strips, caps as fans from one rim vertex. Refined into the band, its
+/// strips stay needles (aspect about 10⁴), and neither the cotangent nor
+/// the intrinsic Delaunay pencil verifies (componentwise backward error
+/// near 1): the sampling itself is anisotropic, which intrinsic flips
+/// cannot mend.
+fn cad_cylinder() -> Mesh {
+    let (len, seg) = (1000.0, 128u32);
+    let mut vertices = Vec::new();
+    for z in [0.0, len] {
+        for i in 0..seg {
+            let a = 2.0 * std::f64::consts::PI * f64::from(i) / f64::from(seg);
+            vertices.push([a.cos(), a.sin(), z]);
+        }
+    }
+    let mut faces = Vec::new();
+    for i in 0..seg {
+        let j = (i + 1) % seg;
+        faces.push([i, j, seg + j]);
+        faces.push([i, seg + j, seg + i]);
+    }
+    for i in 1..seg - 1 {
+        faces.push([0, i + 1, i]);
+        faces.push([seg, seg + i, seg + i + 1]);
+    }
+    Mesh { vertices, faces }
+}
+
+#[test]
+fn an_unverifiable_needle_part_tries_the_intrinsic_laplacian_then_fails_clearly() {
+    use std::sync::atomic::Ordering::Relaxed;
+    let bytes = write::off(&cad_cylinder());
+    let fallbacks = heatseek_ingest::EIGEN_INTRINSIC_FALLBACKS.load(Relaxed);
+    let unverified = heatseek_ingest::EIGEN_UNVERIFIED.load(Relaxed);
+    let retries = heatseek_ingest::EIGEN_RETRIES.load(Relaxed);
+    let r = process(
+        &Input::bytes(&bytes).named("cylinder.off"),
+        &LoadOptions::default(),
+        &params(),
+    );
+    match r {
+        Err(e @ heatseek_ingest::PipelineError::Unverified(_)) => {
+            assert_eq!(e.code(), "eigen_unverified");
+            assert!(
+                e.to_string().contains("componentwise backward error"),
+                "{e}"
+            );
+        }
+        Err(e) => panic!("another error: {e}"),
+        Ok(p) => {
+            // if a future solver verifies it, it must have taken the
+            // fallback's or a retry's path, and say so
+            assert!(p.spectrum_info.verified);
+            assert!(p.eigen_attempts > 1);
+            return;
+        }
+    }
+    // tests of this binary run in parallel: counters only grow
+    assert!(heatseek_ingest::EIGEN_INTRINSIC_FALLBACKS.load(Relaxed) > fallbacks);
+    assert!(heatseek_ingest::EIGEN_UNVERIFIED.load(Relaxed) > unverified);
+    // three cotangent solves (two retries), three intrinsic ones (retries)
+    assert!(heatseek_ingest::EIGEN_RETRIES.load(Relaxed) >= retries + 5);
+}

@@ -57,6 +57,7 @@ pub struct Metrics {
     /// left unverified (their task failed), since the process started.
     pub eigen_retries: Gauge,
     pub eigen_unverified: Gauge,
+    pub eigen_intrinsic_fallbacks: Gauge,
     /// The memory budget and what running jobs reserve of it.
     pub memory_budget: Gauge,
     pub memory_reserved: Gauge,
@@ -113,6 +114,7 @@ impl Metrics {
         );
         let eigen_retries = Gauge::default();
         let eigen_unverified = Gauge::default();
+        let eigen_intrinsic_fallbacks = Gauge::default();
         let memory_budget = Gauge::default();
         let memory_reserved = Gauge::default();
         registry.register(
@@ -124,6 +126,11 @@ impl Metrics {
             "eigen_unverified",
             "Eigenproblems still unverified after every retry; their task failed (since start)",
             eigen_unverified.clone(),
+        );
+        registry.register(
+            "eigen_intrinsic_fallbacks",
+            "Eigenproblems re-solved on the intrinsic Delaunay Laplacian after the cotangent one stayed unverified (since start)",
+            eigen_intrinsic_fallbacks.clone(),
         );
         registry.register(
             "memory_budget_bytes",
@@ -138,6 +145,7 @@ impl Metrics {
         Metrics {
             eigen_retries,
             eigen_unverified,
+            eigen_intrinsic_fallbacks,
             memory_budget,
             memory_reserved,
             registry,

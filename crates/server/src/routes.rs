@@ -656,6 +656,8 @@ pub async fn metrics(State(s): State<SharedState>) -> Response {
         .set(heatseek_ingest::EIGEN_RETRIES.load(relaxed) as i64);
     m.eigen_unverified
         .set(heatseek_ingest::EIGEN_UNVERIFIED.load(relaxed) as i64);
+    m.eigen_intrinsic_fallbacks
+        .set(heatseek_ingest::EIGEN_INTRINSIC_FALLBACKS.load(relaxed) as i64);
     m.memory_budget.set(s.memory.total() as i64);
     m.memory_reserved.set(s.memory.in_use() as i64);
     (

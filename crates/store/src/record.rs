@@ -50,7 +50,10 @@ pub struct ShapeRecord {
     /// before schema 4.
     pub resolution: Option<ResolutionReport>,
     /// Eigen solves it took to get a verified spectrum (1 unless a retry
-    /// was needed; 0 for shapes stored before schema 4).
+    /// was needed; 0 for shapes stored before schema 4). Above 10
+    /// (`heatseek_ingest::FALLBACK_ATTEMPT_OFFSET`): the cotangent
+    /// Laplacian's solves all failed and this spectrum is of the intrinsic
+    /// Delaunay Laplacian (11 = its first solve).
     pub eigen_attempts: u32,
 }
 
