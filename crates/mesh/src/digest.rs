@@ -52,10 +52,20 @@ impl MeshDigest {
                 }
             }
         }
-        degree.sort_unstable();
+        // the sorted degrees, hashed in order, from their histogram (a
+        // counting sort: degrees are small; the same bytes as sorting)
+        let top = degree.iter().copied().max().unwrap_or(0) as usize;
+        let mut histogram = vec![0usize; top + 1];
+        for &d in &degree {
+            histogram[d as usize] += 1;
+        }
+        drop(degree);
         let mut hash = Fnv::new();
-        for d in &degree {
-            hash.write(&d.to_le_bytes());
+        for (d, &count) in histogram.iter().enumerate() {
+            let bytes = (d as u32).to_le_bytes();
+            for _ in 0..count {
+                hash.write(&bytes);
+            }
         }
         let (lo, hi) = mesh.bounding_box().unwrap_or(([0.0; 3], [0.0; 3]));
         // Surface integrals over each triangle: area, first moments (area ×
