@@ -345,10 +345,17 @@ fn weld_by_sweep(vertices: &[[f64; 3]], lo: [f64; 3], dist: f64) -> Option<Vec<u
         .iter()
         .map(|v| (v[0] - lo[0]) * u[0] + (v[1] - lo[1]) * u[1] + (v[2] - lo[2]) * u[2])
         .collect();
-    let mut order: Vec<u32> = (0..vertices.len() as u32).collect();
-    order.sort_unstable_by(|&a, &b| proj[a as usize].total_cmp(&proj[b as usize]));
+    // (projection, vertex) pairs sorted in place: the sort and the sweeps
+    // below walk memory in order (an index sort through `proj` was a cache
+    // miss per comparison on millions of vertices)
+    let mut order: Vec<(f64, u32)> = proj
+        .iter()
+        .enumerate()
+        .map(|(i, &p)| (p, i as u32))
+        .collect();
+    order.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
     let mut rank = vec![0u32; vertices.len()];
-    for (k, &i) in order.iter().enumerate() {
+    for (k, &(_, i)) in order.iter().enumerate() {
         rank[i as usize] = k as u32;
     }
     let d2 = dist * dist;
@@ -367,15 +374,15 @@ fn weld_by_sweep(vertices: &[[f64; 3]], lo: [f64; 3], dist: f64) -> Option<Vec<u
                 }
             }
         };
-        for &j in order[..k].iter().rev() {
-            if proj[j as usize] < p - dist {
+        for &(pj, j) in order[..k].iter().rev() {
+            if pj < p - dist {
                 break;
             }
             consider(j);
             seen += 1;
         }
-        for &j in &order[k + 1..] {
-            if proj[j as usize] > p + dist {
+        for &(pj, j) in &order[k + 1..] {
+            if pj > p + dist {
                 break;
             }
             consider(j);

@@ -84,7 +84,12 @@ pub struct ResolutionReport {
 /// working mesh (new vertex numbering) and what was done.
 pub fn working_mesh(mesh: &Mesh, opts: &ResolutionOptions) -> (Mesh, ResolutionReport) {
     let t = Instant::now();
-    let (canonical, frame) = canonical_pose(mesh);
+    // a mesh that will be clustered first is put in canonical order only
+    // after clustering (`simplify`): sorting millions of vertices and faces
+    // took a fifth of the working resolution of a 5M-vertex model
+    let clustered =
+        opts.max_vertices > 0 && mesh.vertices.len() > CLUSTER_ABOVE * opts.max_vertices;
+    let (canonical, frame) = canonical_frame(mesh, !clustered);
     let (labels, components_before) =
         connected_components(canonical.vertices.len(), &canonical.faces);
     let mut report = ResolutionReport {
@@ -98,7 +103,11 @@ pub fn working_mesh(mesh: &Mesh, opts: &ResolutionOptions) -> (Mesh, ResolutionR
         let (m, welded) = close_gaps_between(&canonical, opts.gap_tolerance, &labels);
         report.gap_vertices_welded = welded;
         // welded faces point at their representatives: sort them again
-        canonical_order(m)
+        if clustered {
+            m
+        } else {
+            canonical_order(m)
+        }
     } else {
         canonical
     };
@@ -138,6 +147,12 @@ pub fn working_mesh(mesh: &Mesh, opts: &ResolutionOptions) -> (Mesh, ResolutionR
 /// (a sphere, a cube) have no unique frame; their copies still match up to
 /// the simplification's choices.
 pub fn canonical_pose(mesh: &Mesh) -> (Mesh, Frame) {
+    canonical_frame(mesh, true)
+}
+
+/// [`canonical_pose`], in canonical order only if `order`.
+fn canonical_frame(mesh: &Mesh, order: bool) -> (Mesh, Frame) {
+    let sorted = |m: Mesh| if order { canonical_order(m) } else { m };
     let v = &mesh.vertices;
     let identity = Frame {
         centre: [0.0; 3],
@@ -164,7 +179,7 @@ pub fn canonical_pose(mesh: &Mesh) -> (Mesh, Frame) {
         }
     }
     if !(area > 0.0) {
-        return (canonical_order(mesh.clone()), identity);
+        return (sorted(mesh.clone()), identity);
     }
     for x in c.iter_mut() {
         *x /= area;
@@ -184,7 +199,7 @@ pub fn canonical_pose(mesh: &Mesh) -> (Mesh, Frame) {
     let (vals, axes) = symmetric_eigen3(cov);
     let rms = (vals.iter().sum::<f64>() / area).sqrt();
     if !(rms > 0.0) {
-        return (canonical_order(mesh.clone()), identity);
+        return (sorted(mesh.clone()), identity);
     }
     let mut axes = axes;
     for e in axes.iter_mut() {
@@ -218,7 +233,7 @@ pub fn canonical_pose(mesh: &Mesh) -> (Mesh, Frame) {
         scale: rms,
     };
     (
-        canonical_order(Mesh {
+        sorted(Mesh {
             vertices,
             faces: mesh.faces.clone(),
         }),
@@ -518,43 +533,71 @@ pub fn simplify(mesh: &Mesh, max_vertices: usize) -> (Mesh, Simplified) {
     if n <= max_vertices || mesh.faces.is_empty() {
         return (mesh.clone(), Simplified::Unchanged);
     }
-    let mut lo = [f64::INFINITY; 3];
-    let mut hi = [f64::NEG_INFINITY; 3];
-    for p in &mesh.vertices {
-        for k in 0..3 {
-            lo[k] = lo[k].min(p[k]);
-            hi[k] = hi[k].max(p[k]);
-        }
-    }
-    let c = [0, 1, 2].map(|k| 0.5 * (lo[k] + hi[k]));
-    let positions: Vec<[f32; 3]> = mesh
-        .vertices
-        .iter()
-        .map(|p| [0, 1, 2].map(|k| (p[k] - c[k]) as f32))
-        .collect();
-    let mut indices: Vec<u32> = mesh.faces.iter().flatten().copied().collect();
-    // meshoptimizer asserts (aborts) on index_count % 3 != 0, an index out of
-    // range or a target above the index count: all hold by construction (a
-    // clean mesh, target ≤ count; the clustered indices are whole triangles
-    // of the same vertices).
-    let faces_per_vertex = mesh.faces.len() as f64 / n as f64;
-    let mut how = Simplified::Collapsed;
     if n > CLUSTER_ABOVE * max_vertices {
+        let positions = f32_positions(&mesh.vertices);
+        let indices: Vec<u32> = mesh.faces.iter().flatten().copied().collect();
+        let faces_per_vertex = mesh.faces.len() as f64 / n as f64;
+        // meshoptimizer's asserts (whole triangles, indices in range,
+        // target ≤ count) hold by construction
         let target = ((faces_per_vertex * (CLUSTER_TO * max_vertices) as f64) as usize * 3)
             .clamp(12, indices.len());
         let clustered =
             meshopt::simplify_sloppy_decoder(&indices, &positions, target, f32::MAX, None);
-        let clustered: Vec<u32> = clustered
-            .chunks_exact(3)
-            .filter(|t| t[0] != t[1] && t[1] != t[2] && t[2] != t[0])
-            .flatten()
-            .copied()
-            .collect();
-        if clustered.len() >= 12 {
-            indices = clustered;
-            how = Simplified::ClusteredThenCollapsed;
+        let faces = distinct_faces(&clustered);
+        if faces.len() >= 4 {
+            // the coarse mesh in canonical order (the working mesh's
+            // caller skipped it on the full one), then collapsed
+            let coarse = canonical_order(compact(&mesh.vertices, faces));
+            let (m, how) = collapse(&coarse, max_vertices);
+            let how = match how {
+                Simplified::Collapsed | Simplified::Unchanged => Simplified::ClusteredThenCollapsed,
+                other => other,
+            };
+            return (m, how);
         }
     }
+    collapse(mesh, max_vertices)
+}
+
+/// Positions as meshoptimizer reads them: f32, relative to the bounding
+/// box's centre (so that models far from the origin lose no precision).
+fn f32_positions(vertices: &[[f64; 3]]) -> Vec<[f32; 3]> {
+    let (lo, hi) = bounding_box(vertices).unwrap_or(([0.0; 3], [0.0; 3]));
+    let c = [0, 1, 2].map(|k| 0.5 * (lo[k] + hi[k]));
+    vertices
+        .iter()
+        .map(|p| [0, 1, 2].map(|k| (p[k] - c[k]) as f32))
+        .collect()
+}
+
+/// The triangles of a meshoptimizer index list, without degenerate ones or
+/// repeats of the same three vertices (a folded pair, which the Laplacian
+/// would count twice).
+fn distinct_faces(indices: &[u32]) -> Vec<[u32; 3]> {
+    let mut seen = std::collections::HashSet::with_capacity(indices.len() / 3);
+    indices
+        .chunks_exact(3)
+        .map(|t| [t[0], t[1], t[2]])
+        .filter(|t| t[0] != t[1] && t[1] != t[2] && t[2] != t[0])
+        .filter(|f| {
+            let mut k = *f;
+            k.sort_unstable();
+            seen.insert(k)
+        })
+        .collect()
+}
+
+/// Quadric-error edge collapse to at most `max_vertices` (vertex
+/// clustering if collapses cannot get there).
+fn collapse(mesh: &Mesh, max_vertices: usize) -> (Mesh, Simplified) {
+    let n = mesh.vertices.len();
+    if n <= max_vertices || mesh.faces.is_empty() {
+        return (mesh.clone(), Simplified::Unchanged);
+    }
+    let positions = f32_positions(&mesh.vertices);
+    let indices: Vec<u32> = mesh.faces.iter().flatten().copied().collect();
+    let faces_per_vertex = mesh.faces.len() as f64 / n as f64;
+    let mut how = Simplified::Collapsed;
     let mut target_faces = (faces_per_vertex * max_vertices as f64) as usize;
     let mut out = mesh.clone();
     for attempt in 0..4 {
@@ -572,19 +615,7 @@ pub fn simplify(mesh: &Mesh, max_vertices: usize) -> (Mesh, Simplified) {
             how = Simplified::Sloppy;
             meshopt::simplify_sloppy_decoder(&indices, &positions, target, f32::MAX, None)
         };
-        let mut faces: Vec<[u32; 3]> = result
-            .chunks_exact(3)
-            .map(|t| [t[0], t[1], t[2]])
-            .filter(|t| t[0] != t[1] && t[1] != t[2] && t[2] != t[0])
-            .collect();
-        // collapses can leave two faces on the same three vertices (a
-        // folded pair); the Laplacian would count that triangle twice
-        let mut seen = std::collections::HashSet::with_capacity(faces.len());
-        faces.retain(|f| {
-            let mut k = *f;
-            k.sort_unstable();
-            seen.insert(k)
-        });
+        let faces = distinct_faces(&result);
         if faces.is_empty() {
             break;
         }
