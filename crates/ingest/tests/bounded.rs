@@ -389,3 +389,44 @@ fn an_unverifiable_needle_part_tries_the_intrinsic_laplacian_then_fails_clearly(
     // three cotangent solves (two retries), three intrinsic ones (retries)
     assert!(heatseek_ingest::EIGEN_RETRIES.load(Relaxed) >= retries + 5);
 }
+
+#[test]
+fn touching_closed_parts_get_one_spectrum_not_two() {
+    // two closed spheres 0.05 apart (no boundary, so gap closing cannot
+    // weld them): bridged, the pair has one zero eigenvalue and its first
+    // mode is the slow exchange of heat through the bridge
+    let s = heatseek_mesh::shapes::icosphere(1.0, 4);
+    let n = s.vertices.len() as u32;
+    let mut m = s.clone();
+    m.vertices
+        .extend(s.vertices.iter().map(|p| [p[0] + 2.05, p[1], p[2]]));
+    m.faces.extend(s.faces.iter().map(|f| f.map(|i| i + n)));
+    let bytes = write::off(&m);
+    let p = process(
+        &Input::bytes(&bytes).named("pair.off"),
+        &LoadOptions::default(),
+        &params(),
+    )
+    .unwrap();
+    assert_eq!(p.resolution.components_after, 1, "{:?}", p.resolution);
+    let ev = &p.spectrum.eigenvalues;
+    assert!(ev[0].abs() < 1e-9 * ev[2], "λ0 {}", ev[0]);
+    // λ1 is small (a narrow bridge) but no longer a second zero
+    assert!(
+        ev[1] > 1e-4 * ev[2] && ev[1] < ev[2],
+        "λ1 {} λ2 {}",
+        ev[1],
+        ev[2]
+    );
+    // unbridged, the second part shows as a second zero eigenvalue
+    let mut apart = params();
+    apart.resolution.bridge_gap = 0.0;
+    let q = process(
+        &Input::bytes(&bytes).named("pair.off"),
+        &LoadOptions::default(),
+        &apart,
+    )
+    .unwrap();
+    assert_eq!(q.resolution.components_after, 2);
+    assert!(q.spectrum.eigenvalues[1].abs() < 1e-9 * q.spectrum.eigenvalues[2]);
+}

@@ -48,6 +48,12 @@ pub struct ResolutionOptions {
     /// Boundary vertices of different components closer than this fraction
     /// of the bounding-box diagonal are welded (0: no gap closing).
     pub gap_tolerance: f64,
+    /// Parts of the working mesh still separate after gap closing and
+    /// within this many working edge lengths of each other are joined by
+    /// two bridge triangles at their closest vertices (0: never), so that
+    /// heat flows between them as across any edge of that length (a
+    /// car's wheels and body, a handle that touches its mug).
+    pub bridge_gap: f64,
 }
 
 impl Default for ResolutionOptions {
@@ -56,6 +62,7 @@ impl Default for ResolutionOptions {
             min_vertices: 1000,
             max_vertices: 4000,
             gap_tolerance: 1e-3,
+            bridge_gap: 2.0,
         }
     }
 }
@@ -71,6 +78,9 @@ pub struct ResolutionReport {
     pub components_after: usize,
     /// Vertices welded into another by gap closing.
     pub gap_vertices_welded: usize,
+    /// With "+bridged" appended when separate parts were joined by bridge
+    /// triangles ([`ResolutionOptions::bridge_gap`]; `components_after`
+    /// counts the parts after that):
     /// "none", "simplified", "simplified_clustered" (vertex clustering to
     /// [`CLUSTER_TO`] × the band's top, then edge collapse), "simplified_sloppy"
     /// (vertex clustering only) or "refined".
@@ -119,6 +129,13 @@ pub fn working_mesh(mesh: &Mesh, opts: &ResolutionOptions) -> (Mesh, ResolutionR
     } else if opts.min_vertices > 0 && n < opts.min_vertices {
         work = refine(&work, opts.min_vertices);
         report.action = "refined".into();
+    }
+    if opts.bridge_gap > 0.0 {
+        let (m, bridges) = bridge_parts(&work, opts.bridge_gap);
+        if bridges > 0 {
+            work = m;
+            report.action.push_str("+bridged");
+        }
     }
     // back to the model's own frame (every working vertex is an original
     // vertex or a midpoint, so this only undoes a rigid motion and a scale)
@@ -480,6 +497,141 @@ fn close_gaps_between(mesh: &Mesh, tolerance: f64, label: &[u32]) -> (Mesh, usiz
 fn compact(vertices: &[[f64; 3]], faces: Vec<[u32; 3]>) -> Mesh {
     let (vertices, faces, _) = crate::repair::compact(vertices, faces);
     Mesh { vertices, faces }
+}
+
+/// Joins parts that lie within `gap` working edge lengths of each other.
+///
+/// Inputs: a mesh (V #V by 3, F #F by 3), `gap` in units of the edge
+/// length ℓ of a uniform mesh of the same area and vertex count. Output:
+/// the mesh with bridge faces added, and how many bridges. Each part gets
+/// its own zero eigenvalue and a heat kernel blind to the others, so a
+/// model exported as touching pieces (wheels and body, a handle and its
+/// mug) would be described as pieces. Between the closest vertex pairs of
+/// different parts, in increasing distance as long as they join parts not
+/// yet joined (Kruskal's spanning forest over parts), two triangles
+/// (v, v′, w) and (w, w′, v) are added, v′ and w′ the neighbours of v and
+/// w nearest the other side. In the cotangent Laplacian their weights
+/// couple v and w about as strongly as a mesh edge of the same length: a
+/// gap of ℓ conducts like an edge, a wider one less. Parts farther apart
+/// than `gap` · ℓ stay apart (a scene of separate objects). Vertices at
+/// the same position are welded instead (zero-area triangles would carry
+/// infinite cotangents).
+pub fn bridge_parts(mesh: &Mesh, gap: f64) -> (Mesh, usize) {
+    let n = mesh.vertices.len();
+    let (label, count) = connected_components(n, &mesh.faces);
+    if count < 2 || !(gap > 0.0) || mesh.faces.is_empty() {
+        return (mesh.clone(), 0);
+    }
+    let area: f64 = mesh
+        .faces
+        .iter()
+        .map(|f| {
+            triangle_area(
+                mesh.vertices[f[0] as usize],
+                mesh.vertices[f[1] as usize],
+                mesh.vertices[f[2] as usize],
+            )
+        })
+        .sum();
+    // V ≈ 2A / (√3 ℓ²) for a uniform triangulation
+    let edge = (2.0 * area / (3f64.sqrt() * n as f64)).sqrt();
+    let reach = gap * edge;
+    if !(reach > 0.0) || !reach.is_finite() {
+        return (mesh.clone(), 0);
+    }
+    let cell = |p: [f64; 3]| p.map(|x| (x / reach).floor() as i64);
+    let mut grid: HashMap<[i64; 3], Vec<u32>> = HashMap::new();
+    for (v, p) in mesh.vertices.iter().enumerate() {
+        grid.entry(cell(*p)).or_default().push(v as u32);
+    }
+    // per vertex, its nearest vertex of another part within reach
+    let reach2 = reach * reach;
+    let mut candidates: Vec<(f64, u32, u32)> = Vec::new();
+    for (v, p) in mesh.vertices.iter().enumerate() {
+        let c = cell(*p);
+        let mut best: Option<(f64, u32)> = None;
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                for dz in -1..=1 {
+                    let Some(list) = grid.get(&[c[0] + dx, c[1] + dy, c[2] + dz]) else {
+                        continue;
+                    };
+                    for &w in list {
+                        if label[w as usize] == label[v] {
+                            continue;
+                        }
+                        let d = dist2(*p, mesh.vertices[w as usize]);
+                        if d <= reach2 && best.is_none_or(|(bd, bw)| (d, w) < (bd, bw)) {
+                            best = Some((d, w));
+                        }
+                    }
+                }
+            }
+        }
+        if let Some((d, w)) = best {
+            candidates.push((d, v.min(w as usize) as u32, v.max(w as usize) as u32));
+        }
+    }
+    if candidates.is_empty() {
+        return (mesh.clone(), 0);
+    }
+    candidates.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
+    let mut neighbours: Vec<Vec<u32>> = vec![Vec::new(); n];
+    for f in &mesh.faces {
+        for k in 0..3 {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            neighbours[a as usize].push(b);
+            neighbours[b as usize].push(a);
+        }
+    }
+    let nearest_neighbour = |v: u32, to: u32| -> Option<u32> {
+        neighbours[v as usize].iter().copied().min_by(|&a, &b| {
+            dist2(mesh.vertices[a as usize], mesh.vertices[to as usize])
+                .total_cmp(&dist2(
+                    mesh.vertices[b as usize],
+                    mesh.vertices[to as usize],
+                ))
+                .then(a.cmp(&b))
+        })
+    };
+    let mut parent: Vec<u32> = (0..count as u32).collect();
+    let mut faces = mesh.faces.clone();
+    let mut weld: Vec<u32> = (0..n as u32).collect();
+    let mut bridges = 0;
+    let same_point = (1e-12 * reach).powi(2);
+    for (d, v, w) in candidates {
+        let (a, b) = (
+            find(&mut parent, label[v as usize]),
+            find(&mut parent, label[w as usize]),
+        );
+        if a == b {
+            continue;
+        }
+        parent[a.max(b) as usize] = a.min(b);
+        bridges += 1;
+        if d <= same_point {
+            weld[w as usize] = v;
+            continue;
+        }
+        if let (Some(v2), Some(w2)) = (nearest_neighbour(v, w), nearest_neighbour(w, v)) {
+            faces.push([v, v2, w]);
+            faces.push([w, w2, v]);
+        }
+    }
+    if weld.iter().enumerate().any(|(i, &r)| r as usize != i) {
+        for f in faces.iter_mut() {
+            *f = f.map(|i| weld[i as usize]);
+        }
+        faces.retain(|f| f[0] != f[1] && f[1] != f[2] && f[2] != f[0]);
+        return (compact(&mesh.vertices, faces), bridges);
+    }
+    (
+        Mesh {
+            vertices: mesh.vertices.clone(),
+            faces,
+        },
+        bridges,
+    )
 }
 
 /// How [`simplify`] reached the band.
@@ -891,6 +1043,42 @@ mod tests {
             .vertices
             .iter()
             .all(|p| ((p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt() - 1.0).abs() < 1e-9));
+    }
+
+    #[test]
+    fn parts_within_the_bridge_gap_are_joined_and_farther_ones_are_not() {
+        // two closed unit spheres (no boundary for gap closing to weld),
+        // their surfaces a fraction of a working edge apart, then far
+        let s = shapes::icosphere(1.0, 4); // 2,562 vertices each
+        let pair = |gap: f64| {
+            let n = s.vertices.len() as u32;
+            let mut m = s.clone();
+            m.vertices
+                .extend(s.vertices.iter().map(|p| [p[0] + 2.0 + gap, p[1], p[2]]));
+            m.faces.extend(s.faces.iter().map(|f| f.map(|i| i + n)));
+            m
+        };
+        let opts = ResolutionOptions::default();
+        // the working mesh's edge: about 0.2 on these spheres (5,124
+        // vertices simplified to 4,000 over an area of 8π)
+        let (w, r) = working_mesh(&pair(0.05), &opts);
+        assert_eq!(r.components_before, 2);
+        assert_eq!(r.components_after, 1, "{}", r.action);
+        assert!(r.action.ends_with("+bridged"), "{}", r.action);
+        // one bridge: two triangles more than the simplified spheres have
+        let (_, plain) = working_mesh(
+            &pair(0.05),
+            &ResolutionOptions {
+                bridge_gap: 0.0,
+                ..opts
+            },
+        );
+        assert_eq!(plain.components_after, 2);
+        assert_eq!(w.faces.len(), plain.faces_after + 2);
+        // a sphere's diameter apart: a scene of two objects, left alone
+        let (_, r) = working_mesh(&pair(2.0), &opts);
+        assert_eq!(r.components_after, 2);
+        assert!(!r.action.contains("bridged"));
     }
 
     #[test]
