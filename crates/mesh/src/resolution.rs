@@ -121,6 +121,11 @@ pub fn working_mesh(mesh: &Mesh, opts: &ResolutionOptions) -> (Mesh, ResolutionR
     } else {
         canonical
     };
+    // gap closing can take a mesh back under the clustering threshold;
+    // `simplify` then collapses it directly, and it needs the order
+    if clustered && work.vertices.len() <= CLUSTER_ABOVE * opts.max_vertices {
+        work = canonical_order(work);
+    }
     let n = work.vertices.len();
     if opts.max_vertices > 0 && n > opts.max_vertices {
         let (m, how) = simplify(&work, opts.max_vertices);
