@@ -603,17 +603,7 @@ mod tests {
             3,
             "the face across the filler is split in two"
         );
-        let area: f64 = m
-            .faces
-            .iter()
-            .map(|f| {
-                triangle_area(
-                    m.vertices[f[0] as usize],
-                    m.vertices[f[1] as usize],
-                    m.vertices[f[2] as usize],
-                )
-            })
-            .sum();
+        let area = m.total_area();
         assert!((area - 4.0).abs() < 1e-6, "area {area}");
         // every face keeps the square's orientation (+z normals)
         for f in &m.faces {

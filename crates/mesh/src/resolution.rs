@@ -527,17 +527,7 @@ pub fn bridge_parts(mesh: &Mesh, gap: f64) -> (Mesh, usize) {
     if count < 2 || !(gap > 0.0) || mesh.faces.is_empty() {
         return (mesh.clone(), 0);
     }
-    let area: f64 = mesh
-        .faces
-        .iter()
-        .map(|f| {
-            triangle_area(
-                mesh.vertices[f[0] as usize],
-                mesh.vertices[f[1] as usize],
-                mesh.vertices[f[2] as usize],
-            )
-        })
-        .sum();
+    let area = mesh.total_area();
     // V ≈ 2A / (√3 ℓ²) for a uniform triangulation
     let edge = (2.0 * area / (3f64.sqrt() * n as f64)).sqrt();
     let reach = gap * edge;
@@ -954,19 +944,6 @@ mod tests {
         }
     }
 
-    fn total_area(m: &Mesh) -> f64 {
-        m.faces
-            .iter()
-            .map(|f| {
-                triangle_area(
-                    m.vertices[f[0] as usize],
-                    m.vertices[f[1] as usize],
-                    m.vertices[f[2] as usize],
-                )
-            })
-            .sum()
-    }
-
     fn closed_manifold(m: &Mesh) -> bool {
         let mut e: HashMap<(u32, u32), usize> = HashMap::new();
         for f in &m.faces {
@@ -990,7 +967,7 @@ mod tests {
         assert!(closed_manifold(&w));
         // the same refinement in the cube's own frame
         let w = refine(&cube, 1000);
-        assert!((total_area(&w) - 6.0).abs() < 1e-12);
+        assert!((w.total_area() - 6.0).abs() < 1e-12);
         assert!(closed_manifold(&w), "refinement broke the surface");
         // every vertex stays on the cube's surface
         assert!(w.vertices.iter().all(|p| p
@@ -1016,7 +993,7 @@ mod tests {
         assert!(closed_manifold(&w), "simplification broke the surface");
         let (w, how) = simplify(&s, 3000);
         assert_eq!(how, Simplified::Collapsed);
-        let a = total_area(&w);
+        let a = w.total_area();
         assert!((a - 4.0 * std::f64::consts::PI).abs() < 0.05, "area {a}");
         assert!(w
             .vertices
@@ -1041,7 +1018,7 @@ mod tests {
         );
         assert!(closed_manifold(&w), "clustering broke the surface");
         assert_eq!(r.components_after, 1);
-        let a = total_area(&w);
+        let a = w.total_area();
         assert!((a - 4.0 * std::f64::consts::PI).abs() < 0.1, "area {a}");
         // the kept vertices are original ones, on the sphere
         assert!(w
