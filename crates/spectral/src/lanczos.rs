@@ -95,7 +95,7 @@ fn project_out(
     let b = w.ncols();
     let threads = par.degree().max(1);
     let mut c = Mat::<f64>::zeros(kd, b);
-    if threads == 1 || n < 8192 {
+    if threads == 1 || n < crate::solve::PARALLEL_MIN_UNKNOWNS {
         matmul(
             c.as_mut(),
             Accum::Replace,

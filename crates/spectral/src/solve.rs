@@ -303,6 +303,11 @@ fn pick_tau(lambda: &[f64], k: usize, extra: usize) -> Option<(usize, f64, f64)>
     best
 }
 
+/// Unknowns below which a solve runs on one thread whatever it asks for
+/// (the dense products of `lanczos` use the same bound). At 10k unknowns two
+/// threads save about 15%; at 4k nothing.
+pub const PARALLEL_MIN_UNKNOWNS: usize = 8192;
+
 /// Block size: 8 for k ≥ 100 (measured best at k = 200: larger blocks make
 /// the products more efficient but need many more Krylov columns), smaller
 /// for small k.
@@ -321,12 +326,20 @@ pub fn solve_eigen(
     opts: &EigenOptions,
 ) -> Result<(Eigenbasis, SolveReport), SpectralError> {
     let t_total = Instant::now();
-    // no more threads than the cores other work leaves idle (see `load`)
-    let threads = crate::load::threads_available(opts.threads.max(1));
-    let opts = &EigenOptions { threads, ..*opts };
-    let par = par_of(threads);
     let (lower, diag, mut m) = lb.active_problem();
     let n = m.len();
+    // No more threads than the cores other work leaves idle (see `load`),
+    // and one thread for small problems: below `PARALLEL_MIN_UNKNOWNS` the
+    // two column groups of a block solve and the split products cost more
+    // in waiting than they save (measured at the working resolution, 4000
+    // vertices: two threads 0.87–1.31 × one).
+    let threads = if n < PARALLEL_MIN_UNKNOWNS {
+        1
+    } else {
+        crate::load::threads_available(opts.threads.max(1))
+    };
+    let opts = &EigenOptions { threads, ..*opts };
+    let par = par_of(threads);
     // Scale-free: the pencil is solved with M rescaled to unit total area
     // (cotangent weights are dimensionless, so L needs nothing). Eigenvalues
     // scale as 1/area and eigenvectors as 1/√area; both are mapped back at

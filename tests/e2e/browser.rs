@@ -8,12 +8,10 @@
 //! Needs `/usr/bin/chromium` (or `CHROMIUM`) and `npm ci --prefix tests/web`;
 //! `.ci/run` installs both. Without them this test fails and says so.
 
-mod common;
-
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use common::{call, Server};
+use crate::common::{call, Server};
 use heatseek_mesh::shapes::{bent, capsule, ellipsoid, rotation, torus, transformed};
 use heatseek_mesh::write;
 

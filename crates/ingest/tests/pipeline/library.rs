@@ -3,6 +3,7 @@
 //! a switch sees one version; a retrain that dies before the switch leaves
 //! the old vocabulary current.
 
+use crate::common::{self, retrain, run};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
@@ -11,10 +12,9 @@ use heatseek_descriptor::VocabularyParams;
 use heatseek_ingest::ranking::normalize_bag;
 use heatseek_ingest::{
     BagNormalization, Library, LibraryError, Method, PipelineParams, RankingParams, Worker,
-    WorkerConfig,
 };
 use heatseek_mesh::shapes::{bent, capsule, ellipsoid, rotation, torus, transformed};
-use heatseek_mesh::{write, LoadOptions, Mesh};
+use heatseek_mesh::{write, Mesh};
 use heatseek_store::{
     DuplicatePolicy, NewUpload, RetrainTask, SledStore, Store, StoreOptions, TaskStatus,
 };
@@ -67,31 +67,12 @@ fn library_meshes() -> Vec<(String, Mesh)> {
 }
 
 fn upload(name: &str, bytes: Vec<u8>, file: &str) -> NewUpload {
-    NewUpload {
-        bytes,
-        name: name.into(),
-        file_name: Some(file.into()),
-        format: None,
-        collection: Some(name.split('-').next().unwrap().to_string()),
-        on_duplicate: DuplicatePolicy::Keep,
-    }
+    let collection = Some(name.split('-').next().unwrap().to_string());
+    common::upload(name, bytes, file, collection)
 }
 
 fn open(path: &std::path::Path) -> (Arc<Library>, Worker) {
-    let store: Arc<dyn Store> =
-        Arc::new(SledStore::open(path, StoreOptions::default()).expect("store"));
-    let library = Arc::new(Library::open(store, params(), vocabulary_params()).expect("library"));
-    let worker = Worker::start(
-        library.clone(),
-        LoadOptions::default(),
-        WorkerConfig {
-            threads: 2,
-            auto_train_after: 0,
-        },
-        None,
-    )
-    .expect("worker");
-    (library, worker)
+    common::open(path, params(), vocabulary_params())
 }
 
 fn ingest_all(library: &Library, worker: &Worker) -> Vec<u64> {
@@ -108,20 +89,6 @@ fn ingest_all(library: &Library, worker: &Worker) -> Vec<u64> {
         .iter()
         .map(|t| t.shape().unwrap())
         .collect()
-}
-
-fn retrain(library: &Library, worker: &Worker) -> u32 {
-    let task = library
-        .store()
-        .enqueue_retrain(RetrainTask::default())
-        .unwrap();
-    worker.submit(&[task.id]);
-    let done = worker
-        .wait_for(task.id, Duration::from_secs(120))
-        .unwrap()
-        .unwrap();
-    assert_eq!(done.status, TaskStatus::Succeeded, "{:?}", done.error);
-    done.vocabulary.unwrap()
 }
 
 fn names(library: &Library, id: u64, method: Method, k: usize) -> Vec<String> {
@@ -447,21 +414,6 @@ fn ranking_compares_normalized_bags_and_expands_the_query() {
             .sqrt();
         assert!((m.distance - d).abs() <= 1e-3 * d.max(1.0));
     }
-}
-
-/// Runs uploads through the worker; returns their finished tasks.
-fn run(library: &Library, worker: &Worker, uploads: Vec<NewUpload>) -> Vec<heatseek_store::Task> {
-    let tasks = library.store().enqueue_ingest(uploads).unwrap();
-    worker.submit(&tasks.iter().map(|t| t.id).collect::<Vec<_>>());
-    worker.wait_idle();
-    tasks
-        .iter()
-        .map(|t| {
-            let t = library.store().task(t.id).unwrap().unwrap();
-            assert_eq!(t.status, TaskStatus::Succeeded, "{:?}", t.error);
-            t
-        })
-        .collect()
 }
 
 #[test]

@@ -6,13 +6,11 @@
 //! that gives identical answers. Bad input of every kind gets its status and
 //! JSON error and loses nothing.
 
-mod common;
-
 use std::io::{Read, Write};
 use std::net::TcpStream;
 use std::time::{Duration, Instant};
 
-use common::{call, get, multipart, Server};
+use crate::common::{call, get, multipart, Server};
 use heatseek_mesh::shapes::{bent, capsule, ellipsoid, icosphere, rotation, torus, transformed};
 use heatseek_mesh::write::{self, GltfOptions, PlyEncoding};
 use heatseek_mesh::Mesh;

@@ -2,9 +2,8 @@
 //! disjoint spheres, torus.
 #![allow(clippy::needless_range_loop)] // index loops mirror the math
 
-mod common;
-use common::{assert_basis, assert_quality, solve};
-use common::{icosphere, rectangle, torus, union};
+use crate::common::{assert_basis, assert_quality, solve};
+use crate::common::{icosphere, rectangle, torus, union};
 use heatseek_spectral::{BoundaryCondition, EigenOptions, LaplacianOptions, MassKind, Method};
 use std::f64::consts::PI;
 

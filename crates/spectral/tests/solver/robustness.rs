@@ -2,9 +2,8 @@
 //! and of the LDLᵀ inertia, intrinsic Delaunay, adaptive k, error cases.
 #![allow(clippy::needless_range_loop)] // index loops mirror the math
 
-mod common;
-use common::{assert_basis, assert_quality, solve};
-use common::{icosphere, rectangle, torus};
+use crate::common::{assert_basis, assert_quality, solve};
+use crate::common::{icosphere, rectangle, torus};
 use heatseek_spectral::factor::Pencil;
 use heatseek_spectral::inertia::count_below;
 use heatseek_spectral::{
@@ -49,15 +48,43 @@ fn two_solves_are_bit_identical() {
             );
         }
     }
-    // and with two threads (column-split solves, parallel products)
+    // two threads are not used on a problem this small: the report says one
     let opts2 = EigenOptions { threads: 2, ..opts };
-    let (c, _) = solve_eigen(&lb, &opts2).unwrap();
-    let (d, _) = solve_eigen(&lb, &opts2).unwrap();
-    assert_eq!(c.eigenvalues, d.eigenvalues);
-    for i in 0..40 {
-        assert!(
-            (a.eigenvalues[i] - c.eigenvalues[i]).abs() <= 1e-10 * a.eigenvalues[i].abs().max(1.0)
-        );
+    let (c, rep) = solve_eigen(&lb, &opts2).unwrap();
+    assert!(v.len() < heatseek_spectral::solve::PARALLEL_MIN_UNKNOWNS);
+    assert_eq!(rep.threads, 1);
+    assert_eq!(a.eigenvalues, c.eigenvalues);
+}
+
+#[test]
+fn two_threads_agree_with_one_above_the_parallel_bound() {
+    // 130 × 64 = 8320 vertices, above `PARALLEL_MIN_UNKNOWNS`
+    let (v, f) = torus(130, 64, 1.0, 0.4);
+    assert!(v.len() >= heatseek_spectral::solve::PARALLEL_MIN_UNKNOWNS);
+    let lb = LaplaceBeltrami::assemble(&v, &f, &LaplacianOptions::default()).unwrap();
+    let opts = EigenOptions {
+        count: EigenCount::Fixed(40),
+        method: Method::Krylov,
+        ..Default::default()
+    };
+    let (a, _) = solve_eigen(&lb, &opts).unwrap();
+    // column-split solves and parallel products (one thread if the cores
+    // are busy: `load::threads_available`)
+    let opts2 = EigenOptions { threads: 2, ..opts };
+    let (c, rc) = solve_eigen(&lb, &opts2).unwrap();
+    let (d, rd) = solve_eigen(&lb, &opts2).unwrap();
+    // bitwise reproducible for one thread count (the tests beside this one
+    // can make the cores busy, and then a solve takes one thread)
+    if rc.threads == rd.threads {
+        assert_eq!(c.eigenvalues, d.eigenvalues);
+    }
+    for e in [&c, &d] {
+        for i in 0..40 {
+            assert!(
+                (a.eigenvalues[i] - e.eigenvalues[i]).abs()
+                    <= 1e-10 * a.eigenvalues[i].abs().max(1.0)
+            );
+        }
     }
 }
 

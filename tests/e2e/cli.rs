@@ -3,12 +3,10 @@
 //! run), `search` offline and through a server (the same answer), and
 //! `ingest --server` (duplicates skipped).
 
-mod common;
-
 use std::path::Path;
 use std::process::Command;
 
-use common::{get, Server};
+use crate::common::{get, Server};
 use heatseek_mesh::shapes::{bent, capsule, ellipsoid, rotation, torus, transformed};
 use heatseek_mesh::write::{self, GltfOptions};
 use serde_json::Value;

@@ -9,16 +9,13 @@
 //!   apart by 1e-4 of the diagonal, finds its unbroken shape among the top
 //!   3, and cut shapes do not find each other by their number of pieces.
 
+use crate::common::{self, retrain};
 use std::sync::Arc;
-use std::time::Duration;
 
 use heatseek_descriptor::VocabularyParams;
-use heatseek_ingest::{process, Library, Method, PipelineParams, Worker, WorkerConfig};
+use heatseek_ingest::{process, Library, Method, PipelineParams, Worker};
 use heatseek_mesh::shapes::{bent, capsule, ellipsoid, rotation, torus, transformed};
 use heatseek_mesh::{write, Input, LoadOptions, Mesh};
-use heatseek_store::{
-    DuplicatePolicy, NewUpload, RetrainTask, SledStore, Store, StoreOptions, TaskStatus,
-};
 
 fn params() -> PipelineParams {
     PipelineParams {
@@ -55,65 +52,23 @@ fn shapes() -> Vec<(&'static str, Mesh)> {
 }
 
 fn open(path: &std::path::Path) -> (Arc<Library>, Worker) {
-    let store: Arc<dyn Store> =
-        Arc::new(SledStore::open(path, StoreOptions::default()).expect("store"));
     let vocabulary = VocabularyParams {
         words: 16,
         restarts: 2,
         ..VocabularyParams::default()
     };
-    let library = Arc::new(Library::open(store, params(), vocabulary).expect("library"));
-    let worker = Worker::start(
-        library.clone(),
-        LoadOptions::default(),
-        WorkerConfig {
-            threads: 2,
-            auto_train_after: 0,
-        },
-        None,
-    )
-    .expect("worker");
-    (library, worker)
+    common::open(path, params(), vocabulary)
 }
 
 fn ingest(library: &Library, worker: &Worker, meshes: &[(String, Mesh)]) -> Vec<u64> {
     let uploads = meshes
         .iter()
-        .map(|(name, m)| NewUpload {
-            bytes: write::off(m),
-            name: name.clone(),
-            file_name: Some(format!("{name}.off")),
-            format: None,
-            collection: None,
-            on_duplicate: DuplicatePolicy::Keep,
-        })
+        .map(|(name, m)| common::upload(name, write::off(m), &format!("{name}.off"), None))
         .collect();
-    let tasks = library.store().enqueue_ingest(uploads).unwrap();
-    worker.submit(&tasks.iter().map(|t| t.id).collect::<Vec<_>>());
-    tasks
+    common::run(library, worker, uploads)
         .iter()
-        .map(|t| {
-            let done = worker
-                .wait_for(t.id, Duration::from_secs(600))
-                .unwrap()
-                .unwrap();
-            assert_eq!(done.status, TaskStatus::Succeeded, "{:?}", done.error);
-            done.shape().unwrap()
-        })
+        .map(|t| t.shape().unwrap())
         .collect()
-}
-
-fn retrain(library: &Library, worker: &Worker) {
-    let task = library
-        .store()
-        .enqueue_retrain(RetrainTask::default())
-        .unwrap();
-    worker.submit(&[task.id]);
-    let done = worker
-        .wait_for(task.id, Duration::from_secs(300))
-        .unwrap()
-        .unwrap();
-    assert_eq!(done.status, TaskStatus::Succeeded, "{:?}", done.error);
 }
 
 /// `POST /search`'s computation: the model through the pipeline, encoded
