@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use crate::formats;
-use crate::repair::{repair, RepairOptions, RepairReport};
+use crate::repair::{RepairOptions, RepairReport};
 use crate::topology::MeshStats;
 use crate::{detect_format, Format, Mesh, MeshError};
 
@@ -117,14 +117,19 @@ pub fn load(input: &Input<'_>, opts: &LoadOptions) -> Result<LoadedMesh, MeshErr
     let input_vertices = raw.vertices.len();
     let input_faces = raw.polygons;
     let input_triangles = raw.faces.len();
-    let (mesh, report) = repair(
+    let (mesh, report, edge_counts) = crate::repair::repair_counting_edges(
         raw,
         &RepairOptions {
             weld_tolerance: opts.weld_tolerance,
             reorient: opts.reorient,
         },
     )?;
-    let stats = MeshStats::of(&mesh);
+    let stats = match edge_counts {
+        Some((boundary, non_manifold)) => {
+            MeshStats::with_edge_counts(&mesh, boundary, non_manifold)
+        }
+        None => MeshStats::of(&mesh),
+    };
     Ok(LoadedMesh {
         mesh,
         format,

@@ -96,6 +96,16 @@ pub struct RepairOptions {
 /// every vertex is referenced and finite, and whose faces are non-degenerate,
 /// of non-zero area and unique, with the report of what changed.
 pub fn repair(raw: RawMesh, opts: &RepairOptions) -> Result<(Mesh, RepairReport), MeshError> {
+    repair_counting_edges(raw, opts).map(|(m, r, _)| (m, r))
+}
+
+/// [`repair`], and the repaired mesh's (boundary, non-manifold) edge counts
+/// when the reorientation pass computed them anyway (so that the load's
+/// statistics need not group 3·#F half-edges a second time).
+pub(crate) fn repair_counting_edges(
+    raw: RawMesh,
+    opts: &RepairOptions,
+) -> Result<(Mesh, RepairReport, Option<(usize, usize)>), MeshError> {
     let mut report = RepairReport {
         polygons_triangulated: raw.polygons_triangulated,
         faces_skipped: raw.faces_skipped,
@@ -126,11 +136,14 @@ pub fn repair(raw: RawMesh, opts: &RepairOptions) -> Result<(Mesh, RepairReport)
         for f in faces.iter_mut() {
             *f = f.map(|i| map[i as usize]);
         }
-        let before = vertices.len();
-        let (v, f, _) = compact(&vertices, faces);
-        vertices = v;
-        faces = f;
-        report.welded_vertices = before - vertices.len();
+        // most meshes weld nothing: then the faces are already compact
+        if map.iter().enumerate().any(|(i, &m)| m as usize != i) {
+            let before = vertices.len();
+            let (v, f, _) = compact(&vertices, faces);
+            vertices = v;
+            faces = f;
+            report.welded_vertices = before - vertices.len();
+        }
     }
 
     // 3. Degenerate, zero-area and duplicate faces.
@@ -138,6 +151,7 @@ pub fn repair(raw: RawMesh, opts: &RepairOptions) -> Result<(Mesh, RepairReport)
     // only numerically collinear triangles go. Merely thin triangles stay; the
     // Laplacian clamps their cotangents.
     let min_area = (1e-12 * diagonal).powi(2);
+    let n_before_removal = faces.len();
     let mut valid = Vec::with_capacity(faces.len());
     // collinear corners: a T-junction filler or a sliver far beyond what any
     // Laplacian resolves; removed, and the face across its longest edge is
@@ -165,50 +179,69 @@ pub fn repair(raw: RawMesh, opts: &RepairOptions) -> Result<(Mesh, RepairReport)
         }
         valid.push(f);
     }
-    // Duplicates (the same three corners in any order): sorting the corner
-    // sets keeps the first of each in file order, sequentially in memory
-    // (a hash set of millions of faces is a cache miss per face).
-    let mut keys: Vec<([u32; 3], u32)> = valid
-        .iter()
-        .enumerate()
-        .map(|(i, f)| {
-            let mut k = *f;
+    // Duplicates (the same three corners in any order). A duplicated face
+    // makes each of its edges non-manifold, or (a lone double triangle)
+    // manifold between two faces of the same corners; so when the edges the
+    // reorientation needs anyway show neither, there is none, and they
+    // serve the reorientation too. Otherwise the corner sets are sorted.
+    let mut edges = None;
+    if opts.reorient {
+        let e = edge_faces(&valid);
+        let set = |f: [u32; 3]| {
+            let mut k = f;
             k.sort_unstable();
-            (k, i as u32)
-        })
-        .collect();
-    crate::topology::sort_by_leading_vertex(&mut keys, vertices.len(), |k| k.0[0]);
-    let mut duplicate = vec![false; valid.len()];
-    for w in keys.windows(2) {
-        if w[0].0 == w[1].0 {
-            duplicate[w[1].1 as usize] = true;
+            k
+        };
+        let suspect = e.iter().any(|u| match *u {
+            EdgeUse::NonManifold => true,
+            EdgeUse::Manifold { a, b, .. } => set(valid[a as usize]) == set(valid[b as usize]),
+            EdgeUse::Boundary => false,
+        });
+        if !suspect {
+            edges = Some(e);
         }
     }
-    drop(keys);
-    let mut kept = Vec::with_capacity(valid.len());
-    for (f, dup) in valid.into_iter().zip(duplicate) {
-        if dup {
-            report.duplicate_faces += 1;
-        } else {
-            kept.push(f);
+    let mut kept = if edges.is_some() {
+        valid
+    } else {
+        let duplicate = duplicate_faces(&valid, vertices.len());
+        let mut kept = Vec::with_capacity(valid.len());
+        for (f, dup) in valid.into_iter().zip(duplicate) {
+            if dup {
+                report.duplicate_faces += 1;
+            } else {
+                kept.push(f);
+            }
         }
-    }
+        kept
+    };
     if !collinear.is_empty() {
         close_collinear(&vertices, &collinear, &mut kept);
+        edges = None;
     }
     if kept.is_empty() {
         return Err(MeshError::AllDegenerate { faces: input_faces });
     }
-    let (vertices, mut faces, orphaned) = compact(&vertices, kept);
-    report.unreferenced_vertices += orphaned;
+    // only removed faces can leave vertices unreferenced
+    let (vertices, mut faces) = if kept.len() == n_before_removal && collinear.is_empty() {
+        (vertices, kept)
+    } else {
+        let (v, f, orphaned) = compact(&vertices, kept);
+        report.unreferenced_vertices += orphaned;
+        (v, f)
+    };
 
     // 4. Consistent orientation.
+    let mut edge_counts = None;
     if opts.reorient {
-        let (flipped, conflicts) = reorient(&mut faces);
+        // `edges` still describe `faces`: the compaction above renumbers
+        // vertices in their old order, which keeps every edge's direction
+        let (flipped, conflicts, counts) = reorient(&mut faces, edges);
         report.flipped_faces = flipped;
         report.orientation_conflicts = conflicts;
+        edge_counts = Some(counts);
     }
-    Ok((Mesh { vertices, faces }, report))
+    Ok((Mesh { vertices, faces }, report, edge_counts))
 }
 
 /// A face whose area is at most this times its longest edge squared has
@@ -226,6 +259,29 @@ fn longest_edge_squared(v: &[[f64; 3]], f: [u32; 3]) -> f64 {
             d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
         })
         .fold(0.0, f64::max)
+}
+
+/// Which faces repeat an earlier face's corner set (in any order). Sorting
+/// the corner sets keeps the first of each in file order, sequentially in
+/// memory (a hash set of millions of faces is a cache miss per face).
+fn duplicate_faces(faces: &[[u32; 3]], n_vertices: usize) -> Vec<bool> {
+    let mut keys: Vec<([u32; 3], u32)> = faces
+        .iter()
+        .enumerate()
+        .map(|(i, f)| {
+            let mut k = *f;
+            k.sort_unstable();
+            (k, i as u32)
+        })
+        .collect();
+    crate::topology::sort_by_leading_vertex(&mut keys, n_vertices, |k| k.0[0]);
+    let mut duplicate = vec![false; faces.len()];
+    for w in keys.windows(2) {
+        if w[0].0 == w[1].0 {
+            duplicate[w[1].1 as usize] = true;
+        }
+    }
+    duplicate
 }
 
 /// For each collinear face (a, c, b) with longest edge ab, splits the one
@@ -341,63 +397,63 @@ fn weld_by_sweep(vertices: &[[f64; 3]], lo: [f64; 3], dist: f64) -> Option<Vec<u
     // projects onto one value.
     let n3 = (1.0f64 + 2.0 + 3.0).sqrt();
     let u = [1.0 / n3, 2.0f64.sqrt() / n3, 3.0f64.sqrt() / n3];
-    let proj: Vec<f64> = vertices
-        .iter()
-        .map(|v| (v[0] - lo[0]) * u[0] + (v[1] - lo[1]) * u[1] + (v[2] - lo[2]) * u[2])
-        .collect();
-    // (projection, vertex) pairs sorted in place: the sort and the sweeps
-    // below walk memory in order (an index sort through `proj` was a cache
-    // miss per comparison on millions of vertices)
-    let mut order: Vec<(f64, u32)> = proj
+    // (projection, vertex) pairs sorted in place, the projection by its bits:
+    // it is ≥ 0 (every coordinate is at least the box's corner `lo`, and u
+    // is positive), and non-negative floats order as their bits do, so the
+    // sort compares integers. The sweep below walks this array in order.
+    let mut order: Vec<(u64, u32)> = vertices
         .iter()
         .enumerate()
-        .map(|(i, &p)| (p, i as u32))
+        .map(|(i, v)| {
+            let p = (v[0] - lo[0]) * u[0] + (v[1] - lo[1]) * u[1] + (v[2] - lo[2]) * u[2];
+            (if p > 0.0 { p } else { 0.0 }.to_bits(), i as u32)
+        })
         .collect();
-    order.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-    let mut rank = vec![0u32; vertices.len()];
-    for (k, &(_, i)) in order.iter().enumerate() {
-        rank[i as usize] = k as u32;
-    }
+    order.sort_unstable();
+    // Every pair within `dist`, found in projection order: a neighbour
+    // within `dist` projects within `dist`. At a welding distance of 1e-7
+    // of the size most windows are empty, and most meshes have no pair.
     let d2 = dist * dist;
-    let mut map = vec![0u32; vertices.len()];
-    let mut representative = vec![false; vertices.len()];
-    for i in 0..vertices.len() {
-        let (p, k) = (proj[i], rank[i] as usize);
-        let mut best: Option<u32> = None;
-        let mut seen = 0usize;
-        let mut consider = |j: u32| {
-            let j_ = j as usize;
-            if j_ < i && representative[j_] {
-                let d = sub(vertices[j_], vertices[i]);
-                if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] <= d2 && best.is_none_or(|b| j < b) {
-                    best = Some(j);
-                }
-            }
-        };
-        for &(pj, j) in order[..k].iter().rev() {
-            if pj < p - dist {
+    let mut close: Vec<(u32, u32)> = Vec::new(); // (later vertex, earlier vertex)
+    for (k, &(pk, i)) in order.iter().enumerate() {
+        let reach = f64::from_bits(pk) + dist;
+        for (seen, &(pj, j)) in order[k + 1..].iter().enumerate() {
+            if f64::from_bits(pj) > reach {
                 break;
             }
-            consider(j);
-            seen += 1;
-        }
-        for &(pj, j) in &order[k + 1..] {
-            if pj > p + dist {
-                break;
+            if seen >= SWEEP_WINDOW {
+                return None;
             }
-            consider(j);
-            seen += 1;
-        }
-        if seen > SWEEP_WINDOW {
-            return None;
-        }
-        match best {
-            Some(b) => map[i] = b,
-            None => {
-                representative[i] = true;
-                map[i] = i as u32;
+            let d = sub(vertices[i as usize], vertices[j as usize]);
+            if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] <= d2 {
+                close.push((i.max(j), i.min(j)));
             }
         }
+    }
+    drop(order);
+    let mut map: Vec<u32> = (0..vertices.len() as u32).collect();
+    if close.is_empty() {
+        return Some(map);
+    }
+    // In file order: a vertex goes to its first close vertex that is itself
+    // kept (a representative); earlier vertices are decided first.
+    close.sort_unstable();
+    let mut representative = vec![true; vertices.len()];
+    let mut s = 0;
+    while s < close.len() {
+        let i = close[s].0;
+        let mut e = s;
+        while e < close.len() && close[e].0 == i {
+            e += 1;
+        }
+        if let Some(&(_, j)) = close[s..e]
+            .iter()
+            .find(|&&(_, j)| representative[j as usize])
+        {
+            map[i as usize] = j;
+            representative[i as usize] = false;
+        }
+        s = e;
     }
     Some(map)
 }
@@ -458,8 +514,29 @@ fn weld_by_grid(vertices: &[[f64; 3]], lo: [f64; 3], dist: f64) -> Vec<u32> {
 /// more than half of a component was flipped, the whole component is flipped
 /// back, so the file's majority orientation wins. Returns (faces flipped,
 /// edges still in conflict).
-fn reorient(faces: &mut [[u32; 3]]) -> (usize, usize) {
-    let edges = edge_faces(faces);
+fn reorient(faces: &mut [[u32; 3]], edges: Option<Vec<EdgeUse>>) -> (usize, usize, (usize, usize)) {
+    let edges = edges.unwrap_or_else(|| edge_faces(faces));
+    // flipping a face keeps how many faces each edge has: these counts hold
+    // for the reoriented mesh
+    let mut counts = (0, 0);
+    let mut any_disagree = false;
+    for e in &edges {
+        match *e {
+            EdgeUse::Boundary => counts.0 += 1,
+            EdgeUse::NonManifold => counts.1 += 1,
+            EdgeUse::Manifold {
+                a_forward,
+                b_forward,
+                ..
+            } => any_disagree |= a_forward == b_forward,
+        }
+    }
+    // Already consistent (most files): the walk below would flip nothing and
+    // find no conflict. Skipping it saves two passes over #F faces in
+    // breadth-first order, a cache miss per face on meshes of millions.
+    if !any_disagree {
+        return (0, 0, counts);
+    }
     // Adjacency across manifold edges: (neighbour, whether the two faces use
     // the edge in the same direction, i.e. disagree).
     // A face has three edges, so at most three manifold neighbours: a flat
@@ -523,7 +600,7 @@ fn reorient(faces: &mut [[u32; 3]]) -> (usize, usize) {
         }
     }
     // Each conflicting edge was seen from both sides.
-    (flipped_total, conflicts / 2)
+    (flipped_total, conflicts / 2, counts)
 }
 
 #[cfg(test)]
@@ -560,6 +637,52 @@ mod tests {
         let (mesh, report) = repair(soup(v, vec![[0, 1, 2], [3, 4, 5]]), &opts()).unwrap();
         assert_eq!(mesh.vertices.len(), 4);
         assert_eq!(report.welded_vertices, 2);
+        assert_eq!(mesh.faces, vec![[0, 1, 2], [0, 2, 3]]);
+    }
+
+    #[test]
+    fn a_lone_doubled_triangle_is_found_in_either_orientation() {
+        // its edges are manifold, each between the two copies: the case in
+        // which edges alone do not show the duplicate
+        let v = vec![
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [5.0, 0.0, 0.0],
+            [6.0, 0.0, 0.0],
+            [5.0, 1.0, 0.0],
+            [6.0, 1.0, 0.0],
+        ];
+        for twin in [[1, 2, 0], [0, 2, 1]] {
+            let f = vec![[0, 1, 2], [3, 4, 5], [4, 6, 5], twin];
+            let (mesh, report) = repair(soup(v.clone(), f), &opts()).unwrap();
+            assert_eq!(report.duplicate_faces, 1, "{twin:?}");
+            assert_eq!(mesh.faces.len(), 3);
+            assert_eq!(mesh.faces[0], [0, 1, 2]);
+        }
+        // without a duplicate nothing is removed and the quad stays whole
+        let f = vec![[0, 1, 2], [3, 4, 5], [4, 6, 5]];
+        let (mesh, report) = repair(soup(v, f.clone()), &opts()).unwrap();
+        assert_eq!(report.duplicate_faces, 0);
+        assert_eq!(mesh.faces, f);
+    }
+
+    #[test]
+    fn orientation_is_mended_after_removed_faces_renumber_the_vertices() {
+        // vertex 0 is used only by a degenerate face, so the others move
+        // down by one; the quad's second triangle is wound the wrong way
+        let v = vec![
+            [9.0, 9.0, 9.0],
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [1.0, 1.0, 0.0],
+            [0.0, 1.0, 0.0],
+        ];
+        let f = vec![[0, 0, 1], [1, 2, 3], [1, 4, 3]];
+        let (mesh, report) = repair(soup(v, f), &opts()).unwrap();
+        assert_eq!(report.degenerate_faces, 1);
+        assert_eq!(report.unreferenced_vertices, 1);
+        assert_eq!(report.flipped_faces, 1);
         assert_eq!(mesh.faces, vec![[0, 1, 2], [0, 2, 3]]);
     }
 

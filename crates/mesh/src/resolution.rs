@@ -186,15 +186,13 @@ fn canonical_frame(mesh: &Mesh, order: bool) -> (Mesh, Frame) {
     }
     // area-weighted centroid and second moments over the triangles (vertex
     // sums would depend on tessellation density)
-    let areas: Vec<f64> = mesh
-        .faces
-        .iter()
-        .map(|f| triangle_area(v[f[0] as usize], v[f[1] as usize], v[f[2] as usize]))
-        .collect();
+    let mut areas: Vec<f64> = Vec::with_capacity(mesh.faces.len());
     let mut area = 0.0;
     let mut c = [0.0f64; 3];
-    for (f, &w) in mesh.faces.iter().zip(&areas) {
+    for f in &mesh.faces {
         let (a, b, d) = (v[f[0] as usize], v[f[1] as usize], v[f[2] as usize]);
+        let w = triangle_area(a, b, d);
+        areas.push(w);
         area += w;
         for k in 0..3 {
             c[k] += w * (a[k] + b[k] + d[k]) / 3.0;
@@ -224,21 +222,23 @@ fn canonical_frame(mesh: &Mesh, order: bool) -> (Mesh, Frame) {
         return (sorted(mesh.clone()), identity);
     }
     let mut axes = axes;
-    for e in axes.iter_mut() {
-        let skew: f64 = mesh
-            .faces
-            .iter()
-            .zip(&areas)
-            .map(|(f, &w)| {
-                let m = [0, 1, 2]
-                    .map(|i| dot(sub(v[f[i] as usize], c), *e))
-                    .iter()
-                    .sum::<f64>()
-                    / 3.0;
-                w * m * m * m
-            })
-            .sum();
-        if skew < 0.0 {
+    // third moments along the three axes in one pass over the faces (one
+    // gather of each face's corners, not three: on millions of faces the
+    // gathers are the cost)
+    let mut skew = [0.0f64; 3];
+    for (f, &w) in mesh.faces.iter().zip(&areas) {
+        let m = sub(
+            [0, 1, 2]
+                .map(|k| (v[f[0] as usize][k] + v[f[1] as usize][k] + v[f[2] as usize][k]) / 3.0),
+            c,
+        );
+        for (s, e) in skew.iter_mut().zip(&axes) {
+            let t = dot(m, *e);
+            *s += w * t * t * t;
+        }
+    }
+    for (e, s) in axes.iter_mut().zip(skew) {
+        if s < 0.0 {
             *e = e.map(|x| -x);
         }
     }

@@ -169,7 +169,6 @@ pub struct MeshStats {
 
 impl MeshStats {
     pub fn of(mesh: &Mesh) -> MeshStats {
-        let (_, components) = connected_components(mesh.vertices.len(), &mesh.faces);
         let mut boundary_edges = 0;
         let mut non_manifold_edges = 0;
         for e in edge_faces(&mesh.faces) {
@@ -179,6 +178,17 @@ impl MeshStats {
                 EdgeUse::Manifold { .. } => {}
             }
         }
+        Self::with_edge_counts(mesh, boundary_edges, non_manifold_edges)
+    }
+
+    /// [`MeshStats::of`] with the boundary and non-manifold edge counts
+    /// already known (the repair's reorientation counts them).
+    pub(crate) fn with_edge_counts(
+        mesh: &Mesh,
+        boundary_edges: usize,
+        non_manifold_edges: usize,
+    ) -> MeshStats {
+        let (_, components) = connected_components(mesh.vertices.len(), &mesh.faces);
         let (bbox_min, bbox_max) = mesh.bounding_box().unwrap_or(([0.0; 3], [0.0; 3]));
         let d = crate::mesh::sub(bbox_max, bbox_min);
         MeshStats {

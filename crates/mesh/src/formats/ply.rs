@@ -47,6 +47,31 @@ impl Scalar {
     fn is_integer(self) -> bool {
         !matches!(self, Scalar::F32 | Scalar::F64)
     }
+
+    /// The value at the start of `b` (at least `self.size()` bytes), binary.
+    #[inline(always)]
+    fn decode(self, b: &[u8], big: bool) -> f64 {
+        macro_rules! get {
+            ($t:ty, $n:expr) => {{
+                let a: [u8; $n] = b[..$n].try_into().unwrap();
+                if big {
+                    <$t>::from_be_bytes(a)
+                } else {
+                    <$t>::from_le_bytes(a)
+                }
+            }};
+        }
+        match self {
+            Scalar::I8 => b[0] as i8 as f64,
+            Scalar::U8 => b[0] as f64,
+            Scalar::I16 => get!(i16, 2) as f64,
+            Scalar::U16 => get!(u16, 2) as f64,
+            Scalar::I32 => get!(i32, 4) as f64,
+            Scalar::U32 => get!(u32, 4) as f64,
+            Scalar::F32 => get!(f32, 4) as f64,
+            Scalar::F64 => get!(f64, 8),
+        }
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -385,6 +410,31 @@ pub fn parse(bytes: &[u8], opts: &LoadOptions) -> Result<RawMesh, MeshError> {
                 ));
             };
             raw.vertices.reserve_exact(nv);
+            // Binary records of scalars only (nearly every file): fixed-size
+            // records decoded straight from the bytes. The count check above
+            // guarantees they fit.
+            let scalars: Option<Vec<Scalar>> = el
+                .props
+                .iter()
+                .map(|p| match p {
+                    Property::Scalar { ty, .. } => Some(*ty),
+                    Property::List { .. } => None,
+                })
+                .collect();
+            if let (Some(types), false) = (scalars, header.encoding == Encoding::Ascii) {
+                let big = header.encoding == Encoding::Big;
+                let offset = |k: usize| types[..k].iter().map(|t| t.size()).sum::<usize>();
+                let record: usize = offset(types.len());
+                let fields = [ix, iy, iz].map(|k| (offset(k), types[k]));
+                let block = &body.bytes[body.pos..body.pos + nv * record];
+                raw.vertices.extend(
+                    block
+                        .chunks_exact(record)
+                        .map(|r| fields.map(|(o, t)| t.decode(&r[o..], big))),
+                );
+                body.pos += nv * record;
+                continue;
+            }
             for _ in 0..nv {
                 let mut p = [0.0; 3];
                 for (k, prop) in el.props.iter().enumerate() {
@@ -419,7 +469,48 @@ pub fn parse(bytes: &[u8], opts: &LoadOptions) -> Result<RawMesh, MeshError> {
                 ));
             };
             check_face_count(el.count, opts)?;
-            for face in 0..el.count as usize {
+            let mut first = 0;
+            if let ([Property::List { count, item, .. }], false, false) =
+                (&el.props[..], strips, header.encoding == Encoding::Ascii)
+            {
+                // One list per record, binary (nearly every file): decoded
+                // straight from the bytes while whole records remain; a
+                // record that does not fit is left to the general reader
+                // below, which reports it.
+                if !item.is_integer() {
+                    return Err(MeshError::malformed(
+                        F,
+                        Location::Line(1),
+                        "vertex indices must have an integer type",
+                    ));
+                }
+                let big = header.encoding == Encoding::Big;
+                let (cs, is) = (count.size(), item.size());
+                let bytes = body.bytes;
+                let mut pos = body.pos;
+                while first < el.count as usize && pos + cs <= bytes.len() {
+                    let n = count.decode(&bytes[pos..], big);
+                    if n < 0.0 || pos + cs + n as usize * is > bytes.len() {
+                        break;
+                    }
+                    let n = n as usize;
+                    pos += cs;
+                    corners.clear();
+                    for c in 0..n {
+                        let idx = item.decode(&bytes[pos + c * is..], big) as i64;
+                        corners.push(check_index(idx, nv, first)?);
+                    }
+                    pos += n * is;
+                    raw.push_polygon(&corners);
+                    if n > 3 {
+                        check_face_count(raw.faces.len() as u64, opts)?;
+                    }
+                    first += 1;
+                }
+                body.pos = pos;
+                check_face_count(raw.faces.len() as u64, opts)?;
+            }
+            for face in first..el.count as usize {
                 for (k, prop) in el.props.iter().enumerate() {
                     match prop {
                         Property::List { count, item, .. } if k == list => {
@@ -510,6 +601,71 @@ fn skip_list(body: &mut Body<'_>, count: Scalar, item: Scalar) -> Result<(), Mes
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A binary body of the file below: vertices (x float, red uchar,
+    /// y double, z float), faces (uchar count, int indices): a quad, a
+    /// triangle, a pentagon.
+    fn binary(big: bool) -> Vec<u8> {
+        let name = if big { "big" } else { "little" };
+        let mut b = format!(
+            "ply\nformat binary_{name}_endian 1.0\nelement vertex 5\nproperty float x\nproperty uchar red\nproperty double y\nproperty float z\nelement face 3\nproperty list uchar int vertex_indices\nend_header\n"
+        )
+        .into_bytes();
+        let pts: [[f64; 3]; 5] = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.5], [1.0, 1.0, 0.25], [0.0, 1.0, 2.0], [0.5, 2.0, 1.0]];
+        for (i, p) in pts.iter().enumerate() {
+            let (x, y, z) = (p[0] as f32, p[1], p[2] as f32);
+            if big {
+                b.extend(x.to_be_bytes());
+                b.push(i as u8);
+                b.extend(y.to_be_bytes());
+                b.extend(z.to_be_bytes());
+            } else {
+                b.extend(x.to_le_bytes());
+                b.push(i as u8);
+                b.extend(y.to_le_bytes());
+                b.extend(z.to_le_bytes());
+            }
+        }
+        for face in [&[0i32, 1, 2, 3][..], &[0, 2, 4], &[4, 3, 2, 1, 0]] {
+            b.push(face.len() as u8);
+            for &i in face {
+                b.extend(if big { i.to_be_bytes() } else { i.to_le_bytes() });
+            }
+        }
+        b
+    }
+
+    #[test]
+    fn binary_records_decode_as_their_ascii_text() {
+        let text = b"ply\nformat ascii 1.0\nelement vertex 5\nproperty float x\nproperty uchar red\nproperty double y\nproperty float z\nelement face 3\nproperty list uchar int vertex_indices\nend_header\n0 0 0 0\n1 1 0 0.5\n1 2 1 0.25\n0 3 1 2\n0.5 4 2 1\n4 0 1 2 3\n3 0 2 4\n5 4 3 2 1 0\n";
+        let ascii = parse(text, &LoadOptions::default()).unwrap();
+        assert_eq!(ascii.faces.len(), 2 + 1 + 3);
+        for big in [false, true] {
+            let raw = parse(&binary(big), &LoadOptions::default()).unwrap();
+            assert_eq!(raw.vertices, ascii.vertices, "big endian: {big}");
+            assert_eq!(raw.faces, ascii.faces, "big endian: {big}");
+            assert_eq!(raw.polygons_triangulated, 2);
+        }
+    }
+
+    #[test]
+    fn a_binary_face_cut_short_or_out_of_range_is_reported_where_it_is() {
+        let whole = binary(false);
+        // inside the last face's indices, and just after its count
+        for cut in [whole.len() - 3, whole.len() - 4 * 5] {
+            match parse(&whole[..cut], &LoadOptions::default()) {
+                Err(MeshError::Truncated { .. }) => {}
+                other => panic!("cut at {cut}: {other:?}"),
+            }
+        }
+        let mut bad = whole.clone();
+        let n = bad.len();
+        bad[n - 4..].copy_from_slice(&7i32.to_le_bytes());
+        match parse(&bad, &LoadOptions::default()) {
+            Err(MeshError::IndexOutOfRange { face: 2, index: 7, .. }) => {}
+            other => panic!("{other:?}"),
+        }
+    }
 
     #[test]
     fn ascii_with_extra_elements_and_properties() {
