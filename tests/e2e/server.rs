@@ -480,7 +480,20 @@ fn upload_retrain_search_delete_and_restart() {
             i += 1;
         }
     }
-    assert_eq!(get(&server.url("/health")).json()["shapes"], 29);
+    let health = get(&server.url("/health")).json();
+    assert_eq!(health["shapes"], 29);
+    assert_eq!(health["pipeline_settings"], "match");
+    drop(server);
+
+    // Restarted with another A0, the server says its searches by model no
+    // longer describe models as the stored shapes were.
+    let server = Server::start(&data, &[("HEATSEEK_PIPELINE__AREA", "10000")]);
+    let health = get(&server.url("/health")).json();
+    assert_eq!(health["pipeline_settings"], "differ");
+    assert_eq!(
+        health["settings_differences"],
+        serde_json::json!(["area: 20000.0 → 10000.0"])
+    );
 }
 
 /// Sends a request head declaring `length` bytes, then only a little of the

@@ -13,6 +13,7 @@ pub mod admission;
 pub mod library;
 pub mod pipeline;
 pub mod ranking;
+pub mod settings;
 pub mod thumbnail;
 pub mod worker;
 
@@ -27,6 +28,7 @@ pub use pipeline::{
     FALLBACK_ATTEMPT_OFFSET,
 };
 pub use ranking::{BagNormalization, RankingParams};
+pub use settings::{SettingsCheck, PIPELINE_REVISION};
 pub use worker::{Listener, Worker, WorkerConfig};
 
 /// Why the pipeline could not make a record of a model.

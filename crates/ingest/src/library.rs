@@ -224,6 +224,8 @@ pub struct Library {
     state: RwLock<Snapshot>,
     writer: Mutex<()>,
     load_ms: f64,
+    /// The running settings against those of the stored shapes.
+    settings: crate::SettingsCheck,
     /// Shapes in the indexes, readable without the lock (health checks).
     count: std::sync::atomic::AtomicUsize,
 }
@@ -338,7 +340,29 @@ impl Library {
             }
         }
         let shapes = snap.shapes.len();
+        let running = crate::settings::descriptor_settings(&params);
+        let settings = if shapes == 0 {
+            // an empty store takes the running settings
+            store.set_pipeline_settings(&running.to_string())?;
+            crate::SettingsCheck::Match
+        } else {
+            crate::settings::compare(store.pipeline_settings()?.as_deref(), &running)
+        };
+        match &settings {
+            crate::SettingsCheck::Match => {}
+            crate::SettingsCheck::Unknown => tracing::info!(
+                "the store does not record the pipeline settings of its {shapes} shapes (made \
+                 before heatseek recorded them); searches by model assume they are the running ones"
+            ),
+            crate::SettingsCheck::Differ(d) => tracing::warn!(
+                "the {shapes} stored shapes were computed with other pipeline settings than the \
+                 running ones ({}): a model searched now is described differently from its stored \
+                 copy. Run with the store's settings, or ingest into a new data directory",
+                d.join("; ")
+            ),
+        }
         Ok(Library {
+            settings,
             count: std::sync::atomic::AtomicUsize::new(shapes),
             digests: Mutex::new(digests),
             store,
@@ -349,6 +373,12 @@ impl Library {
             writer: Mutex::new(()),
             load_ms: start.elapsed().as_secs_f64() * 1e3,
         })
+    }
+
+    /// How the running pipeline settings compare with those the stored
+    /// shapes were computed with (see [`crate::settings`]).
+    pub fn settings_check(&self) -> &crate::SettingsCheck {
+        &self.settings
     }
 
     pub fn store(&self) -> &Arc<dyn Store> {

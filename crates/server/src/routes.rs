@@ -639,6 +639,8 @@ pub async fn health(State(s): State<SharedState>) -> Json<Health> {
         queue: s.worker.queue_len(),
         processing: s.worker.busy(),
         version: env!("CARGO_PKG_VERSION").into(),
+        pipeline_settings: s.library.settings_check().as_str().into(),
+        settings_differences: s.library.settings_check().differences().to_vec(),
     })
 }
 

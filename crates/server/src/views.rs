@@ -311,6 +311,13 @@ pub struct Health {
     /// Tasks being processed.
     pub processing: usize,
     pub version: String,
+    /// `match`, `differ` or `unknown`: the running pipeline settings against
+    /// those the stored shapes were computed with. With `differ`, a model
+    /// searched now is described differently from its stored copy.
+    pub pipeline_settings: String,
+    /// With `differ`: each changed setting, `path: stored → running`.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub settings_differences: Vec<String>,
 }
 
 #[derive(Serialize, ToSchema)]

@@ -10,7 +10,7 @@
 //!
 //! | tree | key | value |
 //! |---|---|---|
-//! | `meta` | name | schema version, id counters, current vocabulary |
+//! | `meta` | name | schema version, id counters, current vocabulary, pipeline settings |
 //! | `shapes` | shape id | [`ShapeRecord`] |
 //! | `summaries` | shape id | [`ShapeSummary`] (what a re-encoding needs) |
 //! | `encodings` | vocabulary version, shape id | [`Encoding`] (BoF, SS-BoF) |
@@ -183,6 +183,12 @@ pub trait Store: Send + Sync {
     /// Makes `version` current (its encodings must all be written);
     /// acknowledging. This single write is the atomic switch.
     fn set_current_vocabulary(&self, version: VocabularyVersion) -> Result<()>;
+
+    /// The pipeline settings the stored shapes were computed with, as the
+    /// ingest crate wrote them (opaque text here), if recorded.
+    fn pipeline_settings(&self) -> Result<Option<String>>;
+    /// Records the pipeline settings of the stored shapes; acknowledging.
+    fn set_pipeline_settings(&self, settings: &str) -> Result<()>;
 
     fn flush(&self) -> Result<()>;
 }

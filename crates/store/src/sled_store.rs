@@ -29,6 +29,7 @@ const META_NEXT_SHAPE: &[u8] = b"next_shape_id";
 const META_NEXT_TASK: &[u8] = b"next_task_id";
 const META_NEXT_VOCABULARY: &[u8] = b"next_vocabulary_version";
 pub(crate) const META_CURRENT_VOCABULARY: &[u8] = b"current_vocabulary";
+const META_PIPELINE_SETTINGS: &[u8] = b"pipeline_settings";
 
 /// Settings of a store.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -631,6 +632,21 @@ impl Store for SledStore {
         }
         self.meta
             .insert(META_CURRENT_VOCABULARY, &version.to_be_bytes())?;
+        self.flush()
+    }
+
+    fn pipeline_settings(&self) -> Result<Option<String>> {
+        match self.meta.get(META_PIPELINE_SETTINGS)? {
+            None => Ok(None),
+            Some(v) => String::from_utf8(v.to_vec())
+                .map(Some)
+                .map_err(|_| StoreError::Corrupt("pipeline settings are not UTF-8".into())),
+        }
+    }
+
+    fn set_pipeline_settings(&self, settings: &str) -> Result<()> {
+        self.meta
+            .insert(META_PIPELINE_SETTINGS, settings.as_bytes())?;
         self.flush()
     }
 

@@ -262,6 +262,15 @@ fn vocabulary_versions_encodings_and_the_current_pointer() {
         (v1, v2)
     };
     let store = open(dir.path());
+    assert_eq!(store.pipeline_settings().unwrap(), None);
+    store.set_pipeline_settings("{\"area\":20000}").unwrap();
+    drop(store);
+    let store = open(dir.path());
+    assert_eq!(
+        store.pipeline_settings().unwrap().as_deref(),
+        Some("{\"area\":20000}"),
+        "settings survive a reopen"
+    );
     let v3 = store.next_vocabulary_version().unwrap();
     assert!(v3 > v2, "versions are never reused after a restart");
     assert_eq!(store.current_vocabulary().unwrap(), Some(v1));

@@ -11,7 +11,8 @@ use std::time::Duration;
 use heatseek_descriptor::VocabularyParams;
 use heatseek_ingest::ranking::normalize_bag;
 use heatseek_ingest::{
-    BagNormalization, Library, LibraryError, Method, PipelineParams, RankingParams, Worker,
+    BagNormalization, Library, LibraryError, Method, PipelineParams, RankingParams, SettingsCheck,
+    Worker,
 };
 use heatseek_mesh::shapes::{bent, capsule, ellipsoid, rotation, torus, transformed};
 use heatseek_mesh::{write, Mesh};
@@ -532,4 +533,40 @@ fn the_same_mesh_in_other_bytes_is_reported_kept_or_skipped() {
         again[0].shape(),
         "digests reloaded at open"
     );
+}
+
+#[test]
+fn a_library_opened_with_other_pipeline_settings_says_which() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("db");
+    {
+        // an empty store takes the running settings
+        let (library, worker) = open(&path);
+        assert_eq!(library.settings_check(), &SettingsCheck::Match);
+        let m = capsule(0.35, 2.4, 2);
+        run(
+            &library,
+            &worker,
+            vec![upload("capsule-a", write::off(&m), "a.off")],
+        );
+    }
+    let other = PipelineParams {
+        resolution: heatseek_mesh::ResolutionOptions {
+            max_vertices: 3000,
+            ..params().resolution
+        },
+        threads: 2, // not a setting of the stored vectors
+        ..params()
+    };
+    let store: Arc<dyn Store> =
+        Arc::new(SledStore::open(&path, StoreOptions::default()).expect("store"));
+    let library = Library::open(store, other, vocabulary_params()).unwrap();
+    assert_eq!(
+        library.settings_check(),
+        &SettingsCheck::Differ(vec!["resolution.max_vertices: 4000 → 3000".into()])
+    );
+    drop(library);
+    // the stored shapes keep their record: the original settings match again
+    let (library, _worker) = open(&path);
+    assert_eq!(library.settings_check(), &SettingsCheck::Match);
 }

@@ -611,7 +611,13 @@ mod tests {
             "ply\nformat binary_{name}_endian 1.0\nelement vertex 5\nproperty float x\nproperty uchar red\nproperty double y\nproperty float z\nelement face 3\nproperty list uchar int vertex_indices\nend_header\n"
         )
         .into_bytes();
-        let pts: [[f64; 3]; 5] = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.5], [1.0, 1.0, 0.25], [0.0, 1.0, 2.0], [0.5, 2.0, 1.0]];
+        let pts: [[f64; 3]; 5] = [
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.5],
+            [1.0, 1.0, 0.25],
+            [0.0, 1.0, 2.0],
+            [0.5, 2.0, 1.0],
+        ];
         for (i, p) in pts.iter().enumerate() {
             let (x, y, z) = (p[0] as f32, p[1], p[2] as f32);
             if big {
@@ -629,7 +635,11 @@ mod tests {
         for face in [&[0i32, 1, 2, 3][..], &[0, 2, 4], &[4, 3, 2, 1, 0]] {
             b.push(face.len() as u8);
             for &i in face {
-                b.extend(if big { i.to_be_bytes() } else { i.to_le_bytes() });
+                b.extend(if big {
+                    i.to_be_bytes()
+                } else {
+                    i.to_le_bytes()
+                });
             }
         }
         b
@@ -662,7 +672,9 @@ mod tests {
         let n = bad.len();
         bad[n - 4..].copy_from_slice(&7i32.to_le_bytes());
         match parse(&bad, &LoadOptions::default()) {
-            Err(MeshError::IndexOutOfRange { face: 2, index: 7, .. }) => {}
+            Err(MeshError::IndexOutOfRange {
+                face: 2, index: 7, ..
+            }) => {}
             other => panic!("{other:?}"),
         }
     }
