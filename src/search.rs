@@ -85,7 +85,13 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
                 format: None,
                 folder: None,
             };
-            let processed = process(&input, &config.mesh, library.params())?;
+            // no thumbnail of the query: nothing shows it (at 5M vertices
+            // it was a fifth of the search)
+            let params = heatseek_ingest::PipelineParams {
+                thumbnail_size: 0,
+                ..library.params().clone()
+            };
+            let processed = process(&input, &config.mesh, &params)?;
             let vectors = library.query_vectors(&processed)?;
             let r = library.search(
                 &vectors,

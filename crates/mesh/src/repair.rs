@@ -99,13 +99,16 @@ pub fn repair(raw: RawMesh, opts: &RepairOptions) -> Result<(Mesh, RepairReport)
     repair_counting_edges(raw, opts).map(|(m, r, _)| (m, r))
 }
 
+/// Numbers of (boundary, non-manifold) edges of a mesh.
+pub(crate) type EdgeCounts = (usize, usize);
+
 /// [`repair`], and the repaired mesh's (boundary, non-manifold) edge counts
 /// when the reorientation pass computed them anyway (so that the load's
 /// statistics need not group 3·#F half-edges a second time).
 pub(crate) fn repair_counting_edges(
     raw: RawMesh,
     opts: &RepairOptions,
-) -> Result<(Mesh, RepairReport, Option<(usize, usize)>), MeshError> {
+) -> Result<(Mesh, RepairReport, Option<EdgeCounts>), MeshError> {
     let mut report = RepairReport {
         polygons_triangulated: raw.polygons_triangulated,
         faces_skipped: raw.faces_skipped,
@@ -514,7 +517,7 @@ fn weld_by_grid(vertices: &[[f64; 3]], lo: [f64; 3], dist: f64) -> Vec<u32> {
 /// more than half of a component was flipped, the whole component is flipped
 /// back, so the file's majority orientation wins. Returns (faces flipped,
 /// edges still in conflict).
-fn reorient(faces: &mut [[u32; 3]], edges: Option<Vec<EdgeUse>>) -> (usize, usize, (usize, usize)) {
+fn reorient(faces: &mut [[u32; 3]], edges: Option<Vec<EdgeUse>>) -> (usize, usize, EdgeCounts) {
     let edges = edges.unwrap_or_else(|| edge_faces(faces));
     // flipping a face keeps how many faces each edge has: these counts hold
     // for the reoriented mesh
