@@ -411,8 +411,9 @@ pub fn parse(bytes: &[u8], opts: &LoadOptions) -> Result<RawMesh, MeshError> {
             };
             raw.vertices.reserve_exact(nv);
             // Binary records of scalars only (nearly every file): fixed-size
-            // records decoded straight from the bytes. The count check above
-            // guarantees they fit.
+            // records decoded straight from the bytes, when all `nv` of them
+            // fit (a second `vertex` element may declare fewer records than
+            // the first; the general reader below reports what is missing).
             let scalars: Option<Vec<Scalar>> = el
                 .props
                 .iter()
@@ -426,14 +427,19 @@ pub fn parse(bytes: &[u8], opts: &LoadOptions) -> Result<RawMesh, MeshError> {
                 let offset = |k: usize| types[..k].iter().map(|t| t.size()).sum::<usize>();
                 let record: usize = offset(types.len());
                 let fields = [ix, iy, iz].map(|k| (offset(k), types[k]));
-                let block = &body.bytes[body.pos..body.pos + nv * record];
-                raw.vertices.extend(
-                    block
-                        .chunks_exact(record)
-                        .map(|r| fields.map(|(o, t)| t.decode(&r[o..], big))),
-                );
-                body.pos += nv * record;
-                continue;
+                let end = nv
+                    .checked_mul(record)
+                    .and_then(|b| b.checked_add(body.pos))
+                    .filter(|&end| end <= body.bytes.len());
+                if let Some(end) = end {
+                    raw.vertices.extend(
+                        body.bytes[body.pos..end]
+                            .chunks_exact(record)
+                            .map(|r| fields.map(|(o, t)| t.decode(&r[o..], big))),
+                    );
+                    body.pos = end;
+                    continue;
+                }
             }
             for _ in 0..nv {
                 let mut p = [0.0; 3];
@@ -490,7 +496,15 @@ pub fn parse(bytes: &[u8], opts: &LoadOptions) -> Result<RawMesh, MeshError> {
                 let mut pos = body.pos;
                 while first < el.count as usize && pos + cs <= bytes.len() {
                     let n = count.decode(&bytes[pos..], big);
-                    if n < 0.0 || pos + cs + n as usize * is > bytes.len() {
+                    // a count that is negative, not whole (a float count
+                    // type) or beyond the rest of the file: the general
+                    // reader reports it
+                    let fits = (n >= 0.0 && n.fract() == 0.0 && n < u32::MAX as f64)
+                        .then(|| (n as usize).checked_mul(is))
+                        .flatten()
+                        .and_then(|b| b.checked_add(pos + cs))
+                        .is_some_and(|end| end <= bytes.len());
+                    if !fits {
                         break;
                     }
                     let n = n as usize;
@@ -659,6 +673,29 @@ mod tests {
     }
 
     #[test]
+    fn every_byte_of_a_binary_body_changed_or_cut_gives_an_answer_not_a_panic() {
+        for big in [false, true] {
+            let whole = binary(big);
+            let body = whole.len() - (5 * 17 + 3 * 1 + 4 * 12);
+            for at in body..whole.len() {
+                for v in [0u8, 1, 3, 0x7f, 0x80, 0xff] {
+                    let mut b = whole.clone();
+                    b[at] = v;
+                    let _ = parse(&b, &LoadOptions::default());
+                }
+                let _ = parse(&whole[..at], &LoadOptions::default());
+            }
+        }
+    }
+
+    #[test]
+    fn a_second_shorter_vertex_element_is_an_error_not_a_panic() {
+        let mut b = b"ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nend_header\n".to_vec();
+        b.extend(std::iter::repeat_n(0u8, 4 * 3 * 4));
+        assert!(parse(&b, &LoadOptions::default()).is_err());
+    }
+
+    #[test]
     fn a_binary_face_cut_short_or_out_of_range_is_reported_where_it_is() {
         let whole = binary(false);
         // inside the last face's indices, and just after its count
@@ -667,6 +704,15 @@ mod tests {
                 Err(MeshError::Truncated { .. }) => {}
                 other => panic!("cut at {cut}: {other:?}"),
             }
+        }
+        // a list count of 2^32 − 1 (uint count type): beyond the file
+        let mut huge = b"ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uint int vertex_indices\nend_header\n".to_vec();
+        huge.extend(std::iter::repeat_n(0u8, 36));
+        huge.extend(u32::MAX.to_le_bytes());
+        huge.extend(std::iter::repeat_n(0u8, 12));
+        match parse(&huge, &LoadOptions::default()) {
+            Err(MeshError::Truncated { .. }) => {}
+            other => panic!("{other:?}"),
         }
         let mut bad = whole.clone();
         let n = bad.len();
