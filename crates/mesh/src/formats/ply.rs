@@ -676,7 +676,8 @@ mod tests {
     fn every_byte_of_a_binary_body_changed_or_cut_gives_an_answer_not_a_panic() {
         for big in [false, true] {
             let whole = binary(big);
-            let body = whole.len() - (5 * 17 + 3 * 1 + 4 * 12);
+            // 5 vertex records of 17 bytes, 3 count bytes, 12 indices
+            let body = whole.len() - (5 * 17 + 3 + 4 * 12);
             for at in body..whole.len() {
                 for v in [0u8, 1, 3, 0x7f, 0x80, 0xff] {
                     let mut b = whole.clone();
