@@ -273,22 +273,9 @@ impl Body<'_> {
                 "the body ends inside a value",
             ));
         }
-        let mut b = [0u8; 8];
-        b[..n].copy_from_slice(&self.bytes[self.pos..self.pos + n]);
-        if self.encoding == Encoding::Big {
-            b[..n].reverse();
-        }
+        let value = ty.decode(&self.bytes[self.pos..], self.encoding == Encoding::Big);
         self.pos += n;
-        Ok(match ty {
-            Scalar::I8 => b[0] as i8 as f64,
-            Scalar::U8 => b[0] as f64,
-            Scalar::I16 => i16::from_le_bytes([b[0], b[1]]) as f64,
-            Scalar::U16 => u16::from_le_bytes([b[0], b[1]]) as f64,
-            Scalar::I32 => i32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64,
-            Scalar::U32 => u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64,
-            Scalar::F32 => f32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64,
-            Scalar::F64 => f64::from_le_bytes(b),
-        })
+        Ok(value)
     }
 
     fn read_ascii(&mut self, ty: Scalar) -> Result<f64, MeshError> {
