@@ -14,7 +14,7 @@ use std::collections::HashMap;
 type FastMap<K, V> = HashMap<K, V, foldhash::fast::RandomState>;
 
 use crate::mesh::{bounding_box, norm, sub, triangle_area};
-use crate::topology::{edge_faces, EdgeUse};
+use crate::topology::{edge_counts, edge_faces, EdgeCounts, EdgeUse};
 use crate::{Mesh, MeshError, RawMesh};
 
 /// What the repair pass did; travels with every stored shape.
@@ -98,9 +98,6 @@ pub struct RepairOptions {
 pub fn repair(raw: RawMesh, opts: &RepairOptions) -> Result<(Mesh, RepairReport), MeshError> {
     repair_counting_edges(raw, opts).map(|(m, r, _)| (m, r))
 }
-
-/// Numbers of (boundary, non-manifold) edges of a mesh.
-pub(crate) type EdgeCounts = (usize, usize);
 
 /// [`repair`], and the repaired mesh's (boundary, non-manifold) edge counts
 /// when the reorientation pass computed them anyway (so that the load's
@@ -190,14 +187,11 @@ pub(crate) fn repair_counting_edges(
     let mut edges = None;
     if opts.reorient {
         let e = edge_faces(&valid);
-        let set = |f: [u32; 3]| {
-            let mut k = f;
-            k.sort_unstable();
-            k
-        };
         let suspect = e.iter().any(|u| match *u {
             EdgeUse::NonManifold => true,
-            EdgeUse::Manifold { a, b, .. } => set(valid[a as usize]) == set(valid[b as usize]),
+            EdgeUse::Manifold { a, b, .. } => {
+                corner_set(valid[a as usize]) == corner_set(valid[b as usize])
+            }
             EdgeUse::Boundary => false,
         });
         if !suspect {
@@ -264,6 +258,13 @@ fn longest_edge_squared(v: &[[f64; 3]], f: [u32; 3]) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// A face's corners in ascending order: equal for faces with the same
+/// corners in any order.
+fn corner_set(mut f: [u32; 3]) -> [u32; 3] {
+    f.sort_unstable();
+    f
+}
+
 /// Which faces repeat an earlier face's corner set (in any order). Sorting
 /// the corner sets keeps the first of each in file order, sequentially in
 /// memory (a hash set of millions of faces is a cache miss per face).
@@ -271,11 +272,7 @@ fn duplicate_faces(faces: &[[u32; 3]], n_vertices: usize) -> Vec<bool> {
     let mut keys: Vec<([u32; 3], u32)> = faces
         .iter()
         .enumerate()
-        .map(|(i, f)| {
-            let mut k = *f;
-            k.sort_unstable();
-            (k, i as u32)
-        })
+        .map(|(i, &f)| (corner_set(f), i as u32))
         .collect();
     crate::topology::sort_by_leading_vertex(&mut keys, n_vertices, |k| k.0[0]);
     let mut duplicate = vec![false; faces.len()];
@@ -521,19 +518,10 @@ fn reorient(faces: &mut [[u32; 3]], edges: Option<Vec<EdgeUse>>) -> (usize, usiz
     let edges = edges.unwrap_or_else(|| edge_faces(faces));
     // flipping a face keeps how many faces each edge has: these counts hold
     // for the reoriented mesh
-    let mut counts = (0, 0);
-    let mut any_disagree = false;
-    for e in &edges {
-        match *e {
-            EdgeUse::Boundary => counts.0 += 1,
-            EdgeUse::NonManifold => counts.1 += 1,
-            EdgeUse::Manifold {
-                a_forward,
-                b_forward,
-                ..
-            } => any_disagree |= a_forward == b_forward,
-        }
-    }
+    let counts = edge_counts(&edges);
+    let any_disagree = edges.iter().any(
+        |e| matches!(*e, EdgeUse::Manifold { a_forward, b_forward, .. } if a_forward == b_forward),
+    );
     // Already consistent (most files): the walk below would flip nothing and
     // find no conflict. Skipping it saves two passes over #F faces in
     // breadth-first order, a cache miss per face on meshes of millions.

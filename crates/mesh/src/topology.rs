@@ -81,6 +81,18 @@ pub fn edge_faces(faces: &[[u32; 3]]) -> Vec<EdgeUse> {
     out
 }
 
+/// Numbers of (boundary, non-manifold) edges of a mesh.
+pub(crate) type EdgeCounts = (usize, usize);
+
+/// How many of `edges` (from [`edge_faces`]) are boundary and non-manifold.
+pub(crate) fn edge_counts(edges: &[EdgeUse]) -> EdgeCounts {
+    edges.iter().fold((0, 0), |(b, n), e| match e {
+        EdgeUse::Boundary => (b + 1, n),
+        EdgeUse::NonManifold => (b, n + 1),
+        EdgeUse::Manifold { .. } => (b, n),
+    })
+}
+
 /// Sorts `items` whose order begins with a vertex index `lead(item)` < `n`:
 /// a counting sort on that index, then a sort of each (small) bucket. The
 /// same order as `sort_unstable`, in O(#items) plus the buckets' sorts,
@@ -169,15 +181,7 @@ pub struct MeshStats {
 
 impl MeshStats {
     pub fn of(mesh: &Mesh) -> MeshStats {
-        let mut boundary_edges = 0;
-        let mut non_manifold_edges = 0;
-        for e in edge_faces(&mesh.faces) {
-            match e {
-                EdgeUse::Boundary => boundary_edges += 1,
-                EdgeUse::NonManifold => non_manifold_edges += 1,
-                EdgeUse::Manifold { .. } => {}
-            }
-        }
+        let (boundary_edges, non_manifold_edges) = edge_counts(&edge_faces(&mesh.faces));
         Self::with_edge_counts(mesh, boundary_edges, non_manifold_edges)
     }
 

@@ -558,14 +558,12 @@ fn a_library_opened_with_other_pipeline_settings_says_which() {
         threads: 2, // not a setting of the stored vectors
         ..params()
     };
-    let store: Arc<dyn Store> =
-        Arc::new(SledStore::open(&path, StoreOptions::default()).expect("store"));
-    let library = Library::open(store, other, vocabulary_params()).unwrap();
+    let (library, worker) = common::open(&path, other, vocabulary_params());
     assert_eq!(
         library.settings_check(),
         &SettingsCheck::Differ(vec!["resolution.max_vertices: 4000 → 3000".into()])
     );
-    drop(library);
+    drop((library, worker));
     // the stored shapes keep their record: the original settings match again
     let (library, _worker) = open(&path);
     assert_eq!(library.settings_check(), &SettingsCheck::Match);
