@@ -134,6 +134,8 @@ fn eigen(args: &EigenArgs) -> anyhow::Result<ExitCode> {
                 "method": r.method,
                 "assembly_s": r.assembly_s,
                 "factor_s": r.factor_s,
+                "factor_nnz": r.factor_nnz,
+                "supernodal_solve": r.supernodal_solve,
                 "solve_s": r.solve_s,
                 "solve_op_s": r.solve_op_s,
                 "solve_orth_s": r.solve_orth_s,

@@ -2,18 +2,22 @@
 //! analysis (AMD ordering, supernodal structure) reused for every shift.
 //!
 //! * Cholesky LLᵀ for s = σ < 0 (positive definite even with one zero
-//!   eigenvalue per connected component): the shift-invert operator.
+//!   eigenvalue per connected component): the shift-invert operator. Its
+//!   solves use a simplicial factor through the blocked kernel of
+//!   [`crate::trisolve`] when faer's flop ratio prefers simplicial.
 //! * Unpivoted LDLᵀ for s = τ inside the spectrum: its inertia (count of
 //!   negative pivots) is the number of eigenvalues below τ (see
 //!   [`crate::inertia`]).
 
 use crate::error::SpectralError;
+use crate::trisolve::{solve_block, SimplicialFactor, LANES};
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::ldlt::factor::LdltRegularization;
 use faer::linalg::cholesky::llt::factor::LltRegularization;
+use faer::prelude::ReborrowMut;
 use faer::sparse::linalg::cholesky::{
     factorize_symbolic_cholesky, CholeskySymbolicParams, LdltRef, LltRef, SymbolicCholesky,
-    SymmetricOrdering,
+    SymbolicCholeskyRaw, SymmetricOrdering,
 };
 use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::{SparseColMat, SparseColMatRef};
@@ -27,7 +31,12 @@ pub struct Pencil {
     pub diag_pos: Vec<usize>,
     /// n diagonal entries of M (all > 0)
     pub mass: Vec<f64>,
+    /// supernodal analysis: LDLᵀ (inertia, interior shifts)
     symbolic: SymbolicCholesky<usize>,
+    /// analysis of the Cholesky factor used by the shift-invert solves:
+    /// the same ordering, simplicial or supernodal as faer's flop ratio
+    /// says
+    llt_symbolic: SymbolicCholesky<usize>,
 }
 
 /// A numeric factor of L − σM: Cholesky LLᵀ (σ below the spectrum) or
@@ -74,11 +83,32 @@ impl Pencil {
             params,
         )
         .map_err(|e| SpectralError::Factorization(format!("symbolic analysis: {e:?}")))?;
+        // The shift-invert solves run a few hundred times per factor, so
+        // their variant is chosen apart from the LDLᵀ one. On a
+        // working-resolution mesh (4,000 unknowns) the supernodal solve
+        // spends its time in per-supernode overhead: for the 544 solves of
+        // TOSCA cat0's working mesh faer's simplicial solve took 0.094 s
+        // against 0.175 s (medians of 5 alternating runs), and the blocked
+        // simplicial kernel of `trisolve` 0.054 s. faer's flop-ratio rule
+        // picks the variant (simplicial up to at least 28k unknowns); the
+        // ordering is reused.
+        let llt_params = CholeskySymbolicParams {
+            supernodal_flop_ratio_threshold: SupernodalThreshold::AUTO,
+            ..Default::default()
+        };
+        let ordering = match symbolic.perm() {
+            Some(p) => SymmetricOrdering::Custom(p),
+            None => SymmetricOrdering::Identity,
+        };
+        let llt_symbolic =
+            factorize_symbolic_cholesky(lower.symbolic(), Side::Lower, ordering, llt_params)
+                .map_err(|e| SpectralError::Factorization(format!("symbolic analysis: {e:?}")))?;
         Ok(Self {
             lower,
             diag_pos,
             mass,
             symbolic,
+            llt_symbolic,
         })
     }
 
@@ -90,6 +120,11 @@ impl Pencil {
     /// Number of stored entries of the factor (a measure of its memory).
     pub fn factor_nnz(&self) -> usize {
         self.symbolic.len_val()
+    }
+
+    /// Whether the shift-invert solves use a supernodal factor.
+    pub fn llt_supernodal(&self) -> bool {
+        matches!(self.llt_symbolic.raw(), SymbolicCholeskyRaw::Supernodal(_))
     }
 
     /// The symbolic factorization (for inertia computations).
@@ -110,13 +145,13 @@ impl Pencil {
     pub fn cholesky(&self, sigma: f64, par: Par) -> Result<CholeskyFactor<'_>, SpectralError> {
         let a_vals = self.shifted_values(sigma);
         let a = SparseColMatRef::new(self.lower.symbolic(), &a_vals);
-        let mut values = vec![0.0f64; self.symbolic.len_val()];
+        let mut values = vec![0.0f64; self.llt_symbolic.len_val()];
         let mut mem = MemBuffer::try_new(
-            self.symbolic
+            self.llt_symbolic
                 .factorize_numeric_llt_scratch::<f64>(par, Default::default()),
         )
         .map_err(|_| SpectralError::Factorization("out of memory".into()))?;
-        self.symbolic
+        self.llt_symbolic
             .factorize_numeric_llt(
                 &mut values,
                 a,
@@ -191,9 +226,32 @@ impl CholeskyFactor<'_> {
         if b == 0 {
             return;
         }
-        let sym = &self.pencil.symbolic;
-        let solve_one = |part: MatMut<'_, f64>| {
+        let sym = if self.ldlt {
+            &self.pencil.symbolic
+        } else {
+            &self.pencil.llt_symbolic
+        };
+        let simplicial = match (self.ldlt, sym.raw()) {
+            (false, SymbolicCholeskyRaw::Simplicial(s)) => Some(SimplicialFactor {
+                col_ptr: s.col_ptr(),
+                row_idx: s.row_idx(),
+                values: &self.values,
+                fwd: sym.perm().map(|p| p.arrays().0),
+            }),
+            _ => None,
+        };
+        let solve_one = |mut part: MatMut<'_, f64>| {
             let w = part.ncols();
+            if let Some(f) = &simplicial {
+                let mut scratch = vec![[0.0f64; LANES]; part.nrows()];
+                let mut c0 = 0;
+                while c0 < w {
+                    let c = LANES.min(w - c0);
+                    solve_block(f, part.rb_mut().subcols_mut(c0, c), &mut scratch);
+                    c0 += c;
+                }
+                return;
+            }
             let mut mem = MemBuffer::new(sym.solve_in_place_scratch::<f64>(w, Par::Seq));
             if self.ldlt {
                 LdltRef::new(sym, &self.values).solve_in_place_with_conj(
@@ -211,7 +269,14 @@ impl CholeskyFactor<'_> {
                 );
             }
         };
-        let t = threads.max(1).min(b);
+        // a simplicial block solve reads the factor once per LANES columns:
+        // split into groups of at least that width only
+        let groups = if simplicial.is_some() {
+            b.div_ceil(LANES)
+        } else {
+            b
+        };
+        let t = threads.max(1).min(groups);
         if t == 1 {
             solve_one(rhs);
             return;

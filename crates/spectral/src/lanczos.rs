@@ -77,8 +77,14 @@ pub struct KrylovResult {
 
 /// W −= B (Bᵀ W); if `acc` is given, adds Bᵀ W to it.
 ///
+/// The coefficients are formed transposed, Cᵀ = Wᵀ B (b by kd): faer's
+/// product then streams B in its own column-major layout instead of packing
+/// Bᵀ on every call, which made Bᵀ W 2.4 times slower than Wᵀ B at
+/// n = 4,000, kd = 224, b = 8 (1.45 against 0.60 ms; the packing was 12%
+/// of a whole working-resolution solve).
+///
 /// With a parallel `par` the rows are split into one slab per thread, each
-/// a sequential product run as a rayon task (partial Bᵀ W summed in a fixed
+/// a sequential product run as a rayon task (partial Wᵀ B summed in a fixed
 /// order, then the update on disjoint rows). On this thin shape (b
 /// columns) faer's own parallel matmul was slower than one thread.
 fn project_out(
@@ -94,30 +100,38 @@ fn project_out(
     let n = w.nrows();
     let b = w.ncols();
     let threads = par.degree().max(1);
-    let mut c = Mat::<f64>::zeros(kd, b);
+    // ct = Cᵀ = Wᵀ B
+    let mut ct = Mat::<f64>::zeros(b, kd);
     if threads == 1 || n < crate::solve::PARALLEL_MIN_UNKNOWNS {
         matmul(
-            c.as_mut(),
+            ct.as_mut(),
             Accum::Replace,
-            basis.transpose(),
-            w.rb(),
+            w.rb().transpose(),
+            basis,
             1.0,
             Par::Seq,
         );
-        matmul(w.rb_mut(), Accum::Add, basis, c.as_ref(), -1.0, Par::Seq);
+        matmul(
+            w.rb_mut(),
+            Accum::Add,
+            basis,
+            ct.transpose(),
+            -1.0,
+            Par::Seq,
+        );
     } else {
         let bounds: Vec<usize> = (0..=threads).map(|i| n * i / threads).collect();
         let wr = w.rb();
-        let mut partials: Vec<Mat<f64>> = (0..threads).map(|_| Mat::<f64>::zeros(kd, b)).collect();
+        let mut partials: Vec<Mat<f64>> = (0..threads).map(|_| Mat::<f64>::zeros(b, kd)).collect();
         rayon::scope(|sc| {
-            for (t, ct) in partials.iter_mut().enumerate() {
+            for (t, pt) in partials.iter_mut().enumerate() {
                 let (r0, r1) = (bounds[t], bounds[t + 1]);
                 sc.spawn(move |_| {
                     matmul(
-                        ct.as_mut(),
+                        pt.as_mut(),
                         Accum::Replace,
-                        basis.subrows(r0, r1 - r0).transpose(),
-                        wr.subrows(r0, r1 - r0),
+                        wr.subrows(r0, r1 - r0).transpose(),
+                        basis.subrows(r0, r1 - r0),
                         1.0,
                         Par::Seq,
                     );
@@ -125,10 +139,10 @@ fn project_out(
             }
         });
         // fixed summation order: deterministic for a given thread count
-        for ct in &partials {
-            for j in 0..b {
-                for i in 0..kd {
-                    c[(i, j)] += ct[(i, j)];
+        for pt in &partials {
+            for i in 0..kd {
+                for j in 0..b {
+                    ct[(j, i)] += pt[(j, i)];
                 }
             }
         }
@@ -139,7 +153,7 @@ fn project_out(
             parts.push((bounds[t], head));
             rest = tail;
         }
-        let cr = c.as_ref();
+        let cr = ct.transpose();
         rayon::scope(|sc| {
             for (r0, mut part) in parts {
                 sc.spawn(move |_| {
@@ -157,12 +171,35 @@ fn project_out(
         });
     }
     if let Some(mut acc) = acc {
-        for j in 0..c.ncols() {
-            for i in 0..c.nrows() {
-                acc[(i, j)] += c[(i, j)];
+        for j in 0..b {
+            for i in 0..kd {
+                acc[(i, j)] += ct[(j, i)];
             }
         }
     }
+}
+
+/// Euclidean norm of a column by a plain sum of squares. The columns here
+/// are (near) unit vectors, so the overflow-safe scaling of faer's
+/// `norm_l2` is not needed, and it cost 14% of a working-resolution solve
+/// (two norms per column and block).
+fn col_norm(x: faer::ColRef<'_, f64>) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let n = x.nrows();
+    let mut i = 0;
+    while i + 4 <= n {
+        for (l, a) in acc.iter_mut().enumerate() {
+            let v = x[i + l];
+            *a += v * v;
+        }
+        i += 4;
+    }
+    let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+    while i < n {
+        s += x[i] * x[i];
+        i += 1;
+    }
+    s.sqrt()
 }
 
 fn fill_random(mut w: MatMut<'_, f64>, rng: &mut SplitMix64) {
@@ -271,7 +308,7 @@ fn orthonormalize(
         project_out(q.as_mut(), basis, None, par);
     }
     for j in 0..b {
-        let nrm = q.col(j).norm_l2();
+        let nrm = col_norm(q.col(j));
         if nrm < 0.5 || rmax == 0.0 {
             fill_random(q.as_mut().subcols_mut(j, 1), rng);
             for _ in 0..2 {
@@ -423,7 +460,7 @@ pub fn block_krylov_schur(
             // re-orthogonalization against the whole basis, which removes
             // the rounding-induced loss of orthogonality.
             for _ in 0..3 {
-                let before: Vec<f64> = (0..b).map(|j| w.col(j).norm_l2()).collect();
+                let before: Vec<f64> = (0..b).map(|j| col_norm(w.col(j))).collect();
                 if let Some(x) = locked {
                     project_out(w.as_mut(), x, None, par);
                 }
@@ -433,7 +470,7 @@ pub fn block_krylov_schur(
                     Some(c.as_mut()),
                     par,
                 );
-                let again = (0..b).any(|j| w.col(j).norm_l2() < 0.5 * before[j]);
+                let again = (0..b).any(|j| col_norm(w.col(j)) < 0.5 * before[j]);
                 if !again {
                     break;
                 }

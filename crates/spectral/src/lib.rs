@@ -84,6 +84,7 @@ pub mod load;
 pub mod mass;
 pub mod rng;
 pub mod solve;
+pub mod trisolve;
 pub mod verify;
 
 pub use error::SpectralError;

@@ -214,6 +214,9 @@ pub struct SolveReport {
     pub max_basis: usize,
     /// stored entries of the Cholesky factor
     pub factor_nnz: usize,
+    /// whether the shift-invert solves used a supernodal factor (else the
+    /// blocked simplicial kernel)
+    pub supernodal_solve: bool,
     /// clamped cotangents (from assembly)
     pub clamped_cotangents: usize,
     /// degenerate faces (from assembly)
@@ -375,6 +378,7 @@ pub fn solve_eigen(
     rep.sigma = sigma / area_scale;
     let pencil = Pencil::new(lower, diag, m)?;
     rep.factor_nnz = pencil.factor_nnz();
+    rep.supernodal_solve = pencil.llt_supernodal();
 
     // how many pairs
     let k = match opts.count {
@@ -571,11 +575,6 @@ pub fn solve_eigen(
             rep.iterations += res2.restarts;
             rep.solves += res2.applications;
             rep.solve_op_s += res2.op_s;
-            rep.solve_orth_s += res2.orth_s;
-            rep.solve_qr_s += res2.qr_s;
-            rep.solve_rr_s += res2.rr_s;
-            rep.solve_restart_s += res2.restart_s;
-            rep.reprojections += res2.reprojections;
             rep.solve_orth_s += res2.orth_s;
             rep.solve_qr_s += res2.qr_s;
             rep.solve_rr_s += res2.rr_s;

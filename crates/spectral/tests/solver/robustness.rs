@@ -455,3 +455,55 @@ fn eigenvalues_do_not_depend_on_units_or_position() {
         }
     }
 }
+
+/// The shift-invert solves of a small problem go through the blocked
+/// simplicial kernel (`trisolve`): every block width, padded or split into
+/// several passes, on one thread and two, solves (L − σM) X = B.
+#[test]
+fn blocked_simplicial_solve_solves_the_shifted_system() {
+    let (mut v, f) = torus(30, 20, 1.0, 0.35); // 600 vertices
+    jitter(&mut v, 0.01, 11);
+    let lb = LaplaceBeltrami::assemble(&v, &f, &LaplacianOptions::default()).expect("assemble");
+    let (lower, diag, mass) = lb.active_problem();
+    let pencil = Pencil::new(lower, diag, mass).unwrap();
+    assert!(
+        !pencil.llt_supernodal(),
+        "a 600-unknown factor is simplicial"
+    );
+    let n = pencil.n();
+    let sigma = -0.05 * pencil.mass.iter().sum::<f64>().recip();
+    let chol = pencil.cholesky(sigma, faer::Par::Seq).unwrap();
+    // y = (L − σM) x from the stored lower triangle
+    let apply = |x: faer::MatRef<'_, f64>| {
+        let a = pencil.lower.as_ref();
+        let (cp, ri, av) = (a.symbolic().col_ptr(), a.symbolic().row_idx(), a.val());
+        let mut y = faer::Mat::<f64>::zeros(n, x.ncols());
+        for c in 0..x.ncols() {
+            for j in 0..n {
+                y[(j, c)] -= sigma * pencil.mass[j] * x[(j, c)];
+                for p in cp[j]..cp[j + 1] {
+                    let i = ri[p];
+                    y[(i, c)] += av[p] * x[(j, c)];
+                    if i != j {
+                        y[(j, c)] += av[p] * x[(i, c)];
+                    }
+                }
+            }
+        }
+        y
+    };
+    for b in [1usize, 3, 8, 11, 16] {
+        for threads in [1usize, 2] {
+            let rhs = faer::Mat::<f64>::from_fn(n, b, |i, c| {
+                ((i * 7919 + c * 104_729) % 1000) as f64 / 500.0 - 1.0
+            });
+            let mut x = rhs.clone();
+            chol.solve_in_place(x.as_mut(), threads);
+            let r = apply(x.as_ref()) - &rhs;
+            for c in 0..b {
+                let rel = r.col(c).norm_l2() / rhs.col(c).norm_l2();
+                assert!(rel < 1e-12, "b {b} threads {threads} column {c}: {rel:e}");
+            }
+        }
+    }
+}
