@@ -26,6 +26,9 @@ use faer::linalg::matmul::matmul;
 use faer::prelude::{Reborrow, ReborrowMut};
 use faer::{Accum, Mat, MatMut, MatRef, Par};
 
+/// Rows per chunk of the restart product (bounds its scratch).
+const RESTART_CHUNK: usize = 4096;
+
 /// Parameters of [`block_krylov_schur`].
 #[derive(Clone, Copy, Debug)]
 pub struct KrylovOptions {
@@ -431,6 +434,9 @@ pub fn block_krylov_schur(
     let mut restarts = 0usize;
     let mut applications = 0usize;
     let mut w = Mat::<f64>::zeros(n, b);
+    // row chunk of the restart product V ← V Y (allocated once: zeroing it
+    // on every restart was a visible part of a working-resolution solve)
+    let mut restart_tmp = Mat::<f64>::zeros(RESTART_CHUNK.min(n), mmax);
     loop {
         let mut early = false;
         let mut blocks_since_check = 0usize;
@@ -588,12 +594,10 @@ pub fn block_krylov_schur(
         let pa = p - nlock;
         let sel: Vec<usize> = order[..pa].to_vec();
         let yp = Mat::<f64>::from_fn(ma, pa, |i, j| y[(i, sel[j])]);
-        let chunk = 4096usize;
-        let mut tmp = Mat::<f64>::zeros(chunk.min(n), pa);
         let mut r0 = 0;
         while r0 < n {
-            let rows = chunk.min(n - r0);
-            let mut tv = tmp.as_mut().subrows_mut(0, rows);
+            let rows = RESTART_CHUNK.min(n - r0);
+            let mut tv = restart_tmp.as_mut().submatrix_mut(0, 0, rows, pa);
             matmul(
                 tv.rb_mut(),
                 Accum::Replace,

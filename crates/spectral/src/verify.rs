@@ -4,6 +4,7 @@
 use faer::linalg::matmul::matmul;
 use faer::prelude::ReborrowMut;
 use faer::sparse::SparseColMat;
+use crate::trisolve::LANES;
 use faer::{Accum, Mat, MatMut, MatRef};
 
 /// Measures of the quality of computed eigenpairs.
@@ -55,67 +56,139 @@ impl Quality {
 /// Y = L X for the symmetric L given by its lower triangle.
 ///
 /// Inputs: `lower` n by n lower-triangular CSC, `x` n by k (column-major).
-/// Output n by k. Columns are split over `threads` scoped threads.
+/// Output n by k. The columns are taken [`LANES`] at a time, interleaved
+/// row by row, so that L is read once per group and every entry updates
+/// eight contiguous values (as in [`crate::trisolve`]; one column at a time
+/// this product was 6% of a working-resolution solve). Groups are split over
+/// `threads` scoped threads.
 pub fn sym_spmm(lower: &SparseColMat<usize, f64>, x: MatRef<'_, f64>, threads: usize) -> Mat<f64> {
     let n = x.nrows();
     let k = x.ncols();
     let mut y = Mat::<f64>::zeros(n, k);
     let a = lower.as_ref();
-    let cp = a.symbolic().col_ptr();
-    let ri = a.symbolic().row_idx();
-    let av = a.val();
-    let kernel = |c: usize, yc: &mut [f64]| {
-        let xc_owned;
-        let xc: &[f64] = match x.col(c).try_as_col_major() {
-            Some(col) => col.as_slice(),
-            None => {
-                xc_owned = (0..n).map(|i| x[(i, c)]).collect::<Vec<f64>>();
-                &xc_owned
-            }
-        };
-        for j in 0..n {
-            let xj = xc[j];
-            let mut acc = 0.0;
-            for p in cp[j]..cp[j + 1] {
-                let i = ri[p];
-                let v = av[p];
-                if i == j {
-                    acc += v * xj;
-                } else {
-                    yc[i] += v * xj;
-                    acc += v * xc[i];
-                }
-            }
-            yc[j] += acc;
-        }
-    };
-    let t = threads.max(1).min(k.max(1));
-    let mut groups: Vec<(usize, MatMut<'_, f64>)> = Vec::with_capacity(t);
+    let (cp, ri, av) = (a.symbolic().col_ptr(), a.symbolic().row_idx(), a.val());
+    let ngroups = k.div_ceil(LANES);
+    let t = threads.max(1).min(ngroups.max(1));
+    let mut parts: Vec<(usize, MatMut<'_, f64>)> = Vec::with_capacity(t);
     let mut rest = y.as_mut();
     let mut start = 0;
     for g in 0..t {
-        let w = k * (g + 1) / t - k * g / t;
+        let w = (ngroups * (g + 1) / t - ngroups * g / t) * LANES;
+        let w = w.min(k - start);
         let (head, tail) = rest.split_at_col_mut(w);
-        groups.push((start, head));
+        parts.push((start, head));
         start += w;
         rest = tail;
     }
-    rayon::scope(|s| {
-        for (c0, mut block) in groups {
-            let kernel = &kernel;
-            s.spawn(move |_| {
-                for j in 0..block.ncols() {
-                    let col = block
-                        .rb_mut()
-                        .col_mut(j)
-                        .try_as_col_major_mut()
-                        .expect("column-major");
-                    kernel(c0 + j, col.as_slice_mut());
-                }
-            });
+    let run = |c0: usize, mut part: MatMut<'_, f64>| {
+        let mut xr = vec![[0.0f64; LANES]; n];
+        let mut yr = vec![[0.0f64; LANES]; n];
+        let mut g0 = 0;
+        while g0 < part.ncols() {
+            let w = LANES.min(part.ncols() - g0);
+            let xg = x.subcols(c0 + g0, w);
+            spmm_lanes(cp, ri, av, xg, part.rb_mut().subcols_mut(g0, w), &mut xr, &mut yr);
+            g0 += w;
         }
-    });
+    };
+    if t == 1 {
+        for (c0, part) in parts {
+            run(c0, part);
+        }
+    } else {
+        rayon::scope(|s| {
+            for (c0, part) in parts {
+                let run = &run;
+                s.spawn(move |_| run(c0, part));
+            }
+        });
+    }
     y
+}
+
+/// Y = L X for at most [`LANES`] columns, through interleaved scratch rows.
+fn spmm_lanes(
+    cp: &[usize],
+    ri: &[usize],
+    av: &[f64],
+    x: MatRef<'_, f64>,
+    y: MatMut<'_, f64>,
+    xr: &mut [[f64; LANES]],
+    yr: &mut [[f64; LANES]],
+) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            unsafe { spmm_lanes_avx2(cp, ri, av, x, y, xr, yr) };
+            return;
+        }
+    }
+    spmm_lanes_generic(cp, ri, av, x, y, xr, yr);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn spmm_lanes_avx2(
+    cp: &[usize],
+    ri: &[usize],
+    av: &[f64],
+    x: MatRef<'_, f64>,
+    y: MatMut<'_, f64>,
+    xr: &mut [[f64; LANES]],
+    yr: &mut [[f64; LANES]],
+) {
+    spmm_lanes_generic(cp, ri, av, x, y, xr, yr);
+}
+
+#[inline(always)]
+fn spmm_lanes_generic(
+    cp: &[usize],
+    ri: &[usize],
+    av: &[f64],
+    x: MatRef<'_, f64>,
+    mut y: MatMut<'_, f64>,
+    xr: &mut [[f64; LANES]],
+    yr: &mut [[f64; LANES]],
+) {
+    let n = x.nrows();
+    let w = x.ncols();
+    for i in 0..n {
+        xr[i] = [0.0; LANES];
+        yr[i] = [0.0; LANES];
+        for c in 0..w {
+            xr[i][c] = x[(i, c)];
+        }
+    }
+    for j in 0..n {
+        let xj = xr[j];
+        let mut acc = [0.0f64; LANES];
+        for p in cp[j]..cp[j + 1] {
+            let i = ri[p];
+            let v = av[p];
+            if i == j {
+                for c in 0..LANES {
+                    acc[c] += v * xj[c];
+                }
+            } else {
+                let xi = xr[i];
+                let yi = &mut yr[i];
+                for c in 0..LANES {
+                    yi[c] += v * xj[c];
+                    acc[c] += v * xi[c];
+                }
+            }
+        }
+        let yj = &mut yr[j];
+        for c in 0..LANES {
+            yj[c] += acc[c];
+        }
+    }
+    for i in 0..n {
+        for c in 0..w {
+            y[(i, c)] = yr[i][c];
+        }
+    }
 }
 
 /// ‖L‖₁ (max absolute column sum) of the symmetric matrix stored as its
