@@ -1,10 +1,10 @@
 //! A-posteriori checks of computed eigenpairs: residuals, M-orthonormality
 //! and Rayleigh quotients, on the active problem.
 
+use crate::trisolve::LANES;
 use faer::linalg::matmul::matmul;
 use faer::prelude::ReborrowMut;
 use faer::sparse::SparseColMat;
-use crate::trisolve::LANES;
 use faer::{Accum, Mat, MatMut, MatRef};
 
 /// Measures of the quality of computed eigenpairs.
@@ -87,7 +87,15 @@ pub fn sym_spmm(lower: &SparseColMat<usize, f64>, x: MatRef<'_, f64>, threads: u
         while g0 < part.ncols() {
             let w = LANES.min(part.ncols() - g0);
             let xg = x.subcols(c0 + g0, w);
-            spmm_lanes(cp, ri, av, xg, part.rb_mut().subcols_mut(g0, w), &mut xr, &mut yr);
+            spmm_lanes(
+                cp,
+                ri,
+                av,
+                xg,
+                part.rb_mut().subcols_mut(g0, w),
+                &mut xr,
+                &mut yr,
+            );
             g0 += w;
         }
     };
