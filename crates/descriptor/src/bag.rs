@@ -2,8 +2,8 @@
 //! spatially-sensitive bag of features (eq. 8), with their L1 distances
 //! (eq. 7 and 9).
 
-use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, Par};
+use heatseek_spectral::simd::matmul;
 
 use crate::{DescriptorError, PointSet, Spectrum, Vocabulary};
 

@@ -122,10 +122,47 @@ fn seed_plus_plus(points: &PointSet, weights: &[f64], k: usize, rng: &mut SplitM
     centers
 }
 
+/// The nearest centre of `p` and its squared distance (the first of equal
+/// ones).
+///
+/// The assignment step is most of a shape summary's cost (S = 256 centres
+/// for each of about 4,000 vertices, 25 iterations: 40% of a search by
+/// model). For the usual signature lengths the distance loop is unrolled
+/// over a fixed dimension; it sums the same terms in the same order as
+/// [`dist2`], so the result is bitwise the same.
 fn nearest(p: &[f64], centers: &PointSet) -> (u32, f64) {
+    match p.len() {
+        4 => nearest_fixed::<4>(p, centers),
+        6 => nearest_fixed::<6>(p, centers),
+        8 => nearest_fixed::<8>(p, centers),
+        10 => nearest_fixed::<10>(p, centers),
+        12 => nearest_fixed::<12>(p, centers),
+        16 => nearest_fixed::<16>(p, centers),
+        _ => nearest_any(p, centers),
+    }
+}
+
+fn nearest_any(p: &[f64], centers: &PointSet) -> (u32, f64) {
     let mut best = (0u32, f64::INFINITY);
     for (c, row) in centers.rows().enumerate() {
         let d = dist2(p, row);
+        if d < best.1 {
+            best = (c as u32, d);
+        }
+    }
+    best
+}
+
+fn nearest_fixed<const D: usize>(p: &[f64], centers: &PointSet) -> (u32, f64) {
+    let p: [f64; D] = p.try_into().expect("point of dimension D");
+    let mut best = (0u32, f64::INFINITY);
+    for (c, row) in centers.data.chunks_exact(D).enumerate() {
+        // -0.0 is the start of f64's iterator sum, as in `dist2`
+        let mut d = -0.0f64;
+        for i in 0..D {
+            let t = p[i] - row[i];
+            d += t * t;
+        }
         if d < best.1 {
             best = (c as u32, d);
         }
@@ -203,6 +240,31 @@ fn lloyd(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The unrolled assignment gives the same centre and the same distance,
+    /// bit for bit, as the generic one, in every dimension it covers (equal
+    /// centres: the first wins in both).
+    #[test]
+    fn unrolled_nearest_is_bitwise_the_generic_one() {
+        let mut rng = SplitMix64::new(42);
+        for d in [1usize, 4, 6, 8, 10, 12, 16, 20] {
+            let mut centers = PointSet::new(d);
+            for _ in 0..40 {
+                let c: Vec<f64> = (0..d).map(|_| 100.0 * uniform(&mut rng) - 50.0).collect();
+                centers.push(&c);
+            }
+            let dup = centers.row(7).to_vec();
+            centers.push(&dup);
+            for _ in 0..200 {
+                let p: Vec<f64> = (0..d).map(|_| 100.0 * uniform(&mut rng) - 50.0).collect();
+                let (a, da) = nearest(&p, &centers);
+                let (b, db) = nearest_any(&p, &centers);
+                assert_eq!((a, da.to_bits()), (b, db.to_bits()), "dimension {d}");
+            }
+            let (a, _) = nearest(&dup, &centers);
+            assert_eq!(a, 7, "dimension {d}: the first of equal centres");
+        }
+    }
 
     /// Well separated Gaussian-ish blobs in 3-D.
     fn blobs(seed: u64) -> (PointSet, Vec<[f64; 3]>) {

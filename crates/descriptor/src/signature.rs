@@ -4,8 +4,8 @@
 //! weight table g (k by D), so each is one matrix product (Φ∘Φ)·G, O(n·k·D),
 //! followed by the per-vertex normalization of eq. 4.
 
-use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, Par};
+use heatseek_spectral::simd::matmul;
 
 use crate::{PointSet, Spectrum};
 

@@ -12,8 +12,8 @@
 //! within a micro-cluster. The summary keeps a_s, p_s and b_s for the
 //! eigenpairs the heat kernel still sees at the smallest supported time.
 
-use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, Par};
+use heatseek_spectral::simd::matmul;
 
 use crate::bag::spatial_bag;
 use crate::kmeans::{kmeans, KMeansOptions};

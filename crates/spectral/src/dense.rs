@@ -29,7 +29,7 @@ pub fn sym_eig(a: MatRef<'_, f64>, par: Par) -> Result<(Vec<f64>, Mat<f64>), Spe
         par,
         Default::default(),
     ));
-    self_adjoint_evd(
+    let r = self_adjoint_evd(
         a,
         s.as_mut(),
         Some(u.as_mut()),
@@ -37,7 +37,9 @@ pub fn sym_eig(a: MatRef<'_, f64>, par: Par) -> Result<(Vec<f64>, Mat<f64>), Spe
         MemStack::new(&mut mem),
         Default::default(),
     )
-    .map_err(|e| SpectralError::NoConvergence(format!("dense symmetric eigensolver: {e:?}")))?;
+    .map_err(|e| SpectralError::NoConvergence(format!("dense symmetric eigensolver: {e:?}")));
+    crate::simd::clear_upper_state();
+    r?;
     let vals = (0..m).map(|i| s.column_vector()[i]).collect();
     Ok((vals, u))
 }
@@ -95,6 +97,7 @@ pub fn thin_qr(w: MatRef<'_, f64>, par: Par) -> (Mat<f64>, Mat<f64>) {
         par,
         MemStack::new(&mut mem),
     );
+    crate::simd::clear_upper_state();
     (q, r)
 }
 

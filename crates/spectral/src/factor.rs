@@ -151,7 +151,8 @@ impl Pencil {
                 .factorize_numeric_llt_scratch::<f64>(par, Default::default()),
         )
         .map_err(|_| SpectralError::Factorization("out of memory".into()))?;
-        self.llt_symbolic
+        let r = self
+            .llt_symbolic
             .factorize_numeric_llt(
                 &mut values,
                 a,
@@ -165,7 +166,9 @@ impl Pencil {
                 SpectralError::Factorization(format!(
                     "L - sigma M is not positive definite for sigma = {sigma:e}: {e:?}"
                 ))
-            })?;
+            });
+        crate::simd::clear_upper_state();
+        r?;
         Ok(CholeskyFactor {
             pencil: self,
             values,
@@ -200,7 +203,7 @@ impl Pencil {
                 .factorize_numeric_ldlt_scratch::<f64>(par, Default::default()),
         )
         .map_err(|_| SpectralError::Factorization("out of memory".into()))?;
-        match self.symbolic.factorize_numeric_ldlt(
+        let r = self.symbolic.factorize_numeric_ldlt(
             &mut values,
             a,
             Side::Lower,
@@ -208,10 +211,22 @@ impl Pencil {
             par,
             MemStack::new(&mut mem),
             Default::default(),
-        ) {
+        );
+        crate::simd::clear_upper_state();
+        match r {
             Ok(_) => Ok(Some(values)),
             Err(_) => Ok(None),
         }
+    }
+}
+
+/// Clears the upper vector state when it goes out of scope (after faer's
+/// supernodal solves, which run its product kernels; see [`crate::simd`]).
+struct ClearOnDrop;
+
+impl Drop for ClearOnDrop {
+    fn drop(&mut self) {
+        crate::simd::clear_upper_state();
     }
 }
 
@@ -253,6 +268,7 @@ impl CholeskyFactor<'_> {
                 return;
             }
             let mut mem = MemBuffer::new(sym.solve_in_place_scratch::<f64>(w, Par::Seq));
+            let _clear = ClearOnDrop;
             if self.ldlt {
                 LdltRef::new(sym, &self.values).solve_in_place_with_conj(
                     Conj::No,

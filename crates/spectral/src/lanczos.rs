@@ -22,7 +22,7 @@
 use crate::dense::{sym_eig, thin_qr};
 use crate::error::SpectralError;
 use crate::rng::SplitMix64;
-use faer::linalg::matmul::matmul;
+use crate::simd::matmul;
 use faer::prelude::{Reborrow, ReborrowMut};
 use faer::{Accum, Mat, MatMut, MatRef, Par};
 

@@ -83,6 +83,7 @@ pub mod laplacian;
 pub mod load;
 pub mod mass;
 pub mod rng;
+pub mod simd;
 pub mod solve;
 pub mod trisolve;
 pub mod verify;

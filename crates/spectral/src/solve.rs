@@ -924,7 +924,7 @@ fn rayleigh_ritz(
 /// `a · b` as a new matrix.
 fn product(a: faer::MatRef<'_, f64>, b: faer::MatRef<'_, f64>, par: faer::Par) -> Mat<f64> {
     let mut out = Mat::<f64>::zeros(a.nrows(), b.ncols());
-    faer::linalg::matmul::matmul(out.as_mut(), faer::Accum::Replace, a, b, 1.0, par);
+    crate::simd::matmul(out.as_mut(), faer::Accum::Replace, a, b, 1.0, par);
     out
 }
 

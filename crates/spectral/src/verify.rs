@@ -1,8 +1,8 @@
 //! A-posteriori checks of computed eigenpairs: residuals, M-orthonormality
 //! and Rayleigh quotients, on the active problem.
 
+use crate::simd::matmul;
 use crate::trisolve::LANES;
-use faer::linalg::matmul::matmul;
 use faer::prelude::ReborrowMut;
 use faer::sparse::SparseColMat;
 use faer::{Accum, Mat, MatMut, MatRef};
