@@ -11,7 +11,7 @@ use heatseek_descriptor::{
     Vocabulary,
 };
 use heatseek_mesh::{
-    working_mesh, Format, Input, LoadOptions, LoadedMesh, Mesh, MeshDigest, MeshStats,
+    working_mesh_of, Format, Input, LoadOptions, LoadedMesh, Mesh, MeshDigest, MeshStats,
     RepairReport, ResolutionOptions, ResolutionReport,
 };
 use heatseek_spectral::{
@@ -213,7 +213,11 @@ pub fn process_loaded(model: Loaded, params: &PipelineParams) -> Result<Processe
         mut stages,
     } = model;
     let t = Instant::now();
-    let (work, resolution) = working_mesh(&loaded.mesh, &params.resolution);
+    let (work, resolution) = working_mesh_of(
+        &loaded.mesh,
+        &params.resolution,
+        Some(loaded.stats.components),
+    );
     stage(&mut stages, "resolution", t);
     let n = work.vertices.len();
     let need = check_size(n, resolution.components_after, params)?;
@@ -327,7 +331,7 @@ pub fn check_model(loaded: &LoadedMesh, params: &PipelineParams) -> Result<(), P
     if check_size(n, c, params).is_ok() {
         return Ok(());
     }
-    let (work, r) = working_mesh(&loaded.mesh, &params.resolution);
+    let (work, r) = working_mesh_of(&loaded.mesh, &params.resolution, Some(c));
     check_size(work.vertices.len(), r.components_after, params).map(|_| ())
 }
 

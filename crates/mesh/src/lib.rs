@@ -47,5 +47,5 @@ pub use formats::gltf::embed_external_buffers;
 pub use load::{load, load_path, Input, LoadOptions, LoadedMesh};
 pub use mesh::{Mesh, RawMesh};
 pub use repair::RepairReport;
-pub use resolution::{working_mesh, ResolutionOptions, ResolutionReport};
+pub use resolution::{working_mesh, working_mesh_of, ResolutionOptions, ResolutionReport};
 pub use topology::MeshStats;

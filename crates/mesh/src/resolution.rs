@@ -93,6 +93,17 @@ pub struct ResolutionReport {
 /// Inputs: a clean mesh (V #V by 3, F #F by 3), the band. Output: the
 /// working mesh (new vertex numbering) and what was done.
 pub fn working_mesh(mesh: &Mesh, opts: &ResolutionOptions) -> (Mesh, ResolutionReport) {
+    working_mesh_of(mesh, opts, None)
+}
+
+/// [`working_mesh`] of a mesh whose number of connected components is
+/// already known (the loader's statistics count them): a single component
+/// needs no labelling (0.3 s of a 5M-vertex model).
+pub fn working_mesh_of(
+    mesh: &Mesh,
+    opts: &ResolutionOptions,
+    components: Option<usize>,
+) -> (Mesh, ResolutionReport) {
     let t = Instant::now();
     // a mesh that will be clustered first is put in canonical order only
     // after clustering (`simplify`): sorting millions of vertices and faces
@@ -100,8 +111,12 @@ pub fn working_mesh(mesh: &Mesh, opts: &ResolutionOptions) -> (Mesh, ResolutionR
     let clustered =
         opts.max_vertices > 0 && mesh.vertices.len() > CLUSTER_ABOVE * opts.max_vertices;
     let (canonical, frame) = canonical_frame(mesh, !clustered);
-    let (labels, components_before) =
-        connected_components(canonical.vertices.len(), &canonical.faces);
+    // the labels are only needed to close gaps between several components
+    let (labels, components_before) = if components == Some(1) {
+        (Vec::new(), 1)
+    } else {
+        connected_components(canonical.vertices.len(), &canonical.faces)
+    };
     let mut report = ResolutionReport {
         vertices_before: mesh.vertices.len(),
         faces_before: mesh.faces.len(),
@@ -991,6 +1006,11 @@ mod tests {
             w.vertices.len()
         );
         assert!(closed_manifold(&w), "simplification broke the surface");
+        // told that it is one component (as the loader's statistics say),
+        // the same working mesh without labelling the components
+        let (h, rh) = working_mesh_of(&s, &opts, Some(1));
+        assert_eq!((h.vertices, h.faces), (w.vertices.clone(), w.faces.clone()));
+        assert_eq!(rh.components_before, r.components_before);
         let (w, how) = simplify(&s, 3000);
         assert_eq!(how, Simplified::Collapsed);
         let a = w.total_area();
@@ -1101,6 +1121,7 @@ mod tests {
             .extend(s.vertices.iter().map(|p| [p[0] + 2.5, p[1], p[2]]));
         two.faces.extend(s.faces.iter().map(|f| f.map(|i| i + n)));
         let (_, r) = working_mesh(&two, &ResolutionOptions::default());
+
         assert_eq!((r.components_after, r.gap_vertices_welded), (2, 0));
     }
 
