@@ -117,9 +117,10 @@ impl Pencil {
         self.mass.len()
     }
 
-    /// Number of stored entries of the factor (a measure of its memory).
+    /// Number of stored entries of the Cholesky factor of the shift-invert
+    /// solves (a measure of its memory).
     pub fn factor_nnz(&self) -> usize {
-        self.symbolic.len_val()
+        self.llt_symbolic.len_val()
     }
 
     /// Whether the shift-invert solves use a supernodal factor.

@@ -10,7 +10,7 @@
 //! contiguous values: one or two vector operations.
 //!
 //! Measured on the working mesh of TOSCA cat0 (3,997 unknowns, factor of
-//! 111k entries, the 544 solves of k = 130): 0.054 s against 0.094 s with
+//! 69k entries, the 544 solves of k = 130): 0.054 s against 0.094 s with
 //! faer's simplicial solve and 0.175 s with its supernodal one. On the
 //! original meshes (k = 200, one thread) the solves of the 10k-vertex rocker
 //! arm went from 0.44–0.52 s to 0.19–0.22 s, those of the 28k-vertex cat0
@@ -54,6 +54,10 @@ pub fn solve_block(
     solve_block_generic(f, rhs, scratch);
 }
 
+// The AVX2 copy is a function of its own over the `#[inline(always)]`
+// body (as in `verify::sym_spmm`): a shared helper taking a closure does not
+// work, because the closure is compiled outside the `target_feature` frame
+// (checked in the disassembly: the helper only jumped to SSE2 code).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn solve_block_avx2(
