@@ -33,19 +33,39 @@
 //! disk before it returns, so a caller may acknowledge the write to a client.
 
 mod codec;
+mod pg_store;
 mod record;
 mod schema;
 mod sled_store;
 #[doc(hidden)]
 pub mod testdata;
+#[doc(hidden)]
+pub mod testpg;
 
+pub use pg_store::{PgStore, PG_SCHEMA_VERSION};
 pub use record::{
     content_hash, now_ms, DuplicatePolicy, Encoding, IngestTask, RetrainTask, ShapeId, ShapeRecord,
     ShapeSummary, SpectrumInfo, Stage, Task, TaskError, TaskId, TaskKind, TaskStatus,
     VocabularyRecord, VocabularyVersion,
 };
 pub use schema::SCHEMA_VERSION;
-pub use sled_store::{RecordSize, SledStore, StoreOptions};
+pub use sled_store::{BenchShape, RecordSize, SledStore, StoreOptions};
+
+/// Opens the store the options name: PostgreSQL when `options.url` is set,
+/// else the embedded sled store in `data`.
+pub fn open_store(
+    data: &std::path::Path,
+    options: &StoreOptions,
+) -> Result<std::sync::Arc<dyn Store>> {
+    if options.url.trim().is_empty() {
+        Ok(std::sync::Arc::new(SledStore::open(data, options.clone())?))
+    } else {
+        Ok(std::sync::Arc::new(PgStore::open(
+            options.url.trim(),
+            options.clone(),
+        )?))
+    }
+}
 
 /// Why a store operation failed.
 #[derive(Debug, thiserror::Error)]
@@ -71,6 +91,26 @@ pub enum StoreError {
     UploadTooLarge { size: u64, limit: u64 },
     #[error("{0} not found")]
     NotFound(String),
+    /// A shared store's task was leased by this process, and the lease
+    /// lapsed (another worker may hold it now): the result is discarded.
+    #[error("the lease on task {0} was lost (it ran past its lease, and another worker may have taken it): the result is discarded")]
+    LeaseLost(TaskId),
+    /// An ingest commit's encoding is not of the current vocabulary (another
+    /// process switched meanwhile): encode under `current` and commit again.
+    #[error(
+        "the vocabulary was switched to {current:?} meanwhile: the shape must be encoded again"
+    )]
+    StaleVocabulary { current: Option<VocabularyVersion> },
+    /// The vocabulary switch found shapes without an encoding of the new
+    /// version (committed by other processes meanwhile): encode them and
+    /// switch again.
+    #[error("{} shapes have no encoding under vocabulary {version} yet", shapes.len())]
+    MissingEncodings {
+        version: VocabularyVersion,
+        shapes: Vec<ShapeId>,
+    },
+    #[error("{0}")]
+    Unsupported(&'static str),
 }
 
 impl From<sled::Error> for StoreError {
@@ -78,6 +118,8 @@ impl From<sled::Error> for StoreError {
         StoreError::Engine(e.to_string())
     }
 }
+
+use std::time::Duration;
 
 pub type Result<T, E = StoreError> = std::result::Result<T, E>;
 
@@ -102,6 +144,33 @@ pub struct IngestedShape {
     pub encoding: Option<(VocabularyVersion, Encoding)>,
     /// A PNG thumbnail of the shape.
     pub thumbnail: Option<Vec<u8>>,
+}
+
+/// One entry of a shared store's change feed ([`Store::changes`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Change {
+    /// Position in the feed (increasing in commit order).
+    pub seq: u64,
+    pub what: ChangeKind,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ChangeKind {
+    /// A shape was stored (its record, summary and encoding are readable).
+    Stored(ShapeId),
+    Deleted(ShapeId),
+    /// The current vocabulary became this version.
+    Vocabulary(VocabularyVersion),
+}
+
+/// What [`Store::lease_task`] handed out.
+#[derive(Debug, Clone, Default)]
+pub struct Leased {
+    /// The task now leased to this process (status `processing`, attempts
+    /// counted), if one was waiting.
+    pub task: Option<Task>,
+    /// Tasks found leased too often (`max_attempts`) and ended `failed`.
+    pub abandoned: Vec<Task>,
 }
 
 /// The store's interface. Object safe, so the rest of heatseek holds an
@@ -191,4 +260,45 @@ pub trait Store: Send + Sync {
     fn set_pipeline_settings(&self, settings: &str) -> Result<()>;
 
     fn flush(&self) -> Result<()>;
+
+    // ---- several processes (PostgreSQL) ----
+
+    /// Whether other processes may use this store at the same time. Then the
+    /// task queue is the store's (leases, [`Store::lease_task`]) and each
+    /// process follows the others' writes by [`Store::changes`]; otherwise
+    /// (sled) the one process owns the queue and knows every write.
+    fn shared(&self) -> bool {
+        false
+    }
+    /// Tasks waiting to be leased (cheaper than [`Store::task_counts`]).
+    fn queue_depth(&self) -> Result<usize> {
+        Ok(self.task_counts()?[0])
+    }
+    /// Leases the oldest task that is enqueued or whose lease lapsed, for
+    /// `lease` (renewed by [`Store::renew_leases`]); at most one retrain
+    /// runs at a time. A task already leased `max_attempts` times ends
+    /// `failed` instead (code `abandoned`). Shared stores only.
+    fn lease_task(&self, _lease: Duration, _max_attempts: u32) -> Result<Leased> {
+        Err(StoreError::Unsupported(
+            "this store is used by one process, which queues its tasks in memory",
+        ))
+    }
+    /// Extends every lease this process holds; returns the tasks whose lease
+    /// was lost (their results will be refused).
+    fn renew_leases(&self, _lease: Duration) -> Result<Vec<TaskId>> {
+        Ok(Vec::new())
+    }
+    /// Gives a leased task back to the queue unfinished (a clean stop).
+    fn release_task(&self, _id: TaskId) -> Result<()> {
+        Ok(())
+    }
+    /// The change feed after position `after`, oldest first (empty for a
+    /// store one process owns).
+    fn changes(&self, _after: u64, _limit: usize) -> Result<Vec<Change>> {
+        Ok(Vec::new())
+    }
+    /// The feed's last position (0 when empty).
+    fn change_head(&self) -> Result<u64> {
+        Ok(0)
+    }
 }

@@ -41,6 +41,12 @@ pub struct StoreOptions {
     pub max_upload_bytes: u64,
     /// sled's page cache, in bytes.
     pub cache_bytes: u64,
+    /// A PostgreSQL database shared by several heatseek processes
+    /// (`postgres://user@host:port/db`); empty: the embedded sled store in
+    /// the data directory.
+    pub url: String,
+    /// Connections to PostgreSQL this process opens.
+    pub pool: usize,
 }
 
 impl Default for StoreOptions {
@@ -49,6 +55,8 @@ impl Default for StoreOptions {
             keep_uploads: true,
             max_upload_bytes: 256 << 20,
             cache_bytes: 256 << 20,
+            url: String::new(),
+            pool: 4,
         }
     }
 }
