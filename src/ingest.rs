@@ -17,9 +17,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
 use heatseek_ingest::{Library, Worker};
-use heatseek_store::{
-    content_hash, now_ms, NewUpload, RetrainTask, SledStore, Store, Task, TaskKind, TaskStatus,
-};
+use heatseek_store::{content_hash, now_ms, NewUpload, RetrainTask, Task, TaskKind, TaskStatus};
 use serde_json::json;
 
 use crate::config::Config;
@@ -48,9 +46,13 @@ impl StoreArgs {
 
 /// Opens the store and loads the library from it.
 pub fn open_library(config: &Config) -> anyhow::Result<Arc<Library>> {
-    let store = SledStore::open(&config.data, config.store.clone())
-        .with_context(|| format!("opening the store at {}", config.data.display()))?;
-    let store: Arc<dyn Store> = Arc::new(store);
+    let store = heatseek_store::open_store(&config.data, &config.store).with_context(|| {
+        if config.store.url.trim().is_empty() {
+            format!("opening the store at {}", config.data.display())
+        } else {
+            "opening the PostgreSQL store of [store] url".to_string()
+        }
+    })?;
     Ok(Arc::new(Library::open_with(
         store,
         config.pipeline.clone(),
@@ -313,6 +315,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     }
     let mut skipped = 0usize;
     let mut enqueued = 0usize;
+    let mut ours: Vec<heatseek_store::TaskId> = Vec::new();
     for chunk in files.chunks(args.batch.max(1)) {
         // Back-pressure: keep at most two batches waiting in memory.
         while worker.queue_len() > 2 * args.batch.max(1) {
@@ -380,9 +383,18 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
             }
         }
         enqueued += tasks.len();
+        ours.extend(tasks.iter().map(|t| t.id));
         worker.submit(&tasks.iter().map(|t| t.id).collect::<Vec<_>>());
     }
-    worker.wait_idle();
+    if store.shared() {
+        // Other processes' tasks count in the shared queue: wait for ours
+        // (those found unfinished, and those enqueued now), whoever runs them.
+        for id in pending.iter().map(|t| t.id).chain(ours) {
+            worker.wait_for(id, Duration::from_secs(7 * 86_400))?;
+        }
+    } else {
+        worker.wait_idle();
+    }
     worker.shutdown();
     progress.finish_and_clear();
     if let Some((stop, handle)) = ticker {
@@ -401,7 +413,8 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
             if !args.json {
                 eprintln!("training a vocabulary on {} shapes…", library.len());
             }
-            let v = retrain_as_task(&library, RetrainTask::default(), args.json, None)?;
+            let lease = Duration::from_secs(config.worker.lease_s.max(1));
+            let v = retrain_as_task(&library, RetrainTask::default(), args.json, None, lease)?;
             trained = Some(v);
         }
     }
@@ -465,13 +478,31 @@ fn retrain_as_task(
     request: RetrainTask,
     json: bool,
     pause_before_switch: Option<Duration>,
+    lease: Duration,
 ) -> anyhow::Result<u32> {
     let store = library.store();
-    let mut task = store.enqueue_retrain(request.clone())?;
-    task.status = TaskStatus::Processing;
-    task.started_ms = Some(now_ms());
-    task.attempts += 1;
-    store.put_task(&task)?;
+    let queued = store.enqueue_retrain(request.clone())?;
+    // On a shared store the task is leased (renewed below while it runs), so
+    // that if this process dies a worker runs it again.
+    let mut task = store.claim_task(queued.id, lease)?.ok_or_else(|| {
+        anyhow::anyhow!("retrain task {} was taken by another process", queued.id)
+    })?;
+    let renewing = Arc::new(std::sync::atomic::AtomicBool::new(store.shared()));
+    let renewer = {
+        let (store, renewing) = (store.clone(), renewing.clone());
+        std::thread::spawn(move || {
+            let mut last = Instant::now();
+            while renewing.load(std::sync::atomic::Ordering::SeqCst) {
+                std::thread::sleep(Duration::from_millis(100));
+                if last.elapsed() >= lease / 3 {
+                    last = Instant::now();
+                    if let Err(e) = store.renew_leases(lease) {
+                        tracing::warn!(error = %e, "cannot renew the retrain's lease");
+                    }
+                }
+            }
+        })
+    };
     let start = Instant::now();
     let result = library.retrain_with_hook(&request, &mut |step| {
         emit(
@@ -484,6 +515,8 @@ fn retrain_as_task(
             }
         }
     });
+    renewing.store(false, std::sync::atomic::Ordering::SeqCst);
+    let _ = renewer.join();
     task.finished_ms = Some(now_ms());
     task.stages = vec![heatseek_store::Stage {
         name: "retrain".into(),
@@ -544,6 +577,7 @@ pub fn retrain(args: &RetrainArgs) -> anyhow::Result<ExitCode> {
         },
         args.json,
         args.debug_pause_before_switch_ms.map(Duration::from_millis),
+        Duration::from_secs(config.worker.lease_s.max(1)),
     )?;
     if !args.json {
         let r = library.vocabulary().expect("just trained");

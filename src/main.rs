@@ -6,6 +6,7 @@
 //! ```text
 //! heatseek inspect FILE… [--json]                      load meshes, print their statistics and repairs
 //! heatseek serve [--data DIR] [--bind ADDR:PORT]       the HTTP query service and ingest worker
+//! heatseek worker [--config FILE] [--data DIR]         only ingest, from a shared (PostgreSQL) queue
 //! heatseek ingest PATH… [--data DIR] [--json]         bulk ingest files and folders, train at the end
 //! heatseek retrain [--data DIR] [--words V]            train a new vocabulary and switch to it
 //! heatseek eval DIR [--methods ssbof,bof,shapedna] [--out REPORT]   the paper's tables and ROC curves
@@ -32,6 +33,7 @@ mod inspect;
 mod remote;
 mod search;
 mod serve;
+mod worker;
 
 #[derive(Parser)]
 #[command(
@@ -48,6 +50,9 @@ struct Cli {
 enum Command {
     /// Run the HTTP query service and the ingest worker.
     Serve(serve::Args),
+    /// Only ingest: take tasks from the store's queue (shared with other
+    /// processes when the store is PostgreSQL) until SIGTERM.
+    Worker(worker::Args),
     /// Load mesh files and report format, size, topology and what repair changed.
     Inspect(inspect::Args),
     /// Bulk ingest mesh files and folders into the store (through the task
@@ -67,13 +72,16 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    init_logging(if matches!(cli.command, Command::Serve(_)) {
-        "info"
-    } else {
-        "warn"
-    });
+    init_logging(
+        if matches!(cli.command, Command::Serve(_) | Command::Worker(_)) {
+            "info"
+        } else {
+            "warn"
+        },
+    );
     let result = match cli.command {
         Command::Serve(args) => serve::run(&args),
+        Command::Worker(args) => worker::run(&args),
         Command::Inspect(args) => inspect::run(&args),
         Command::Ingest(args) => ingest::run(&args),
         Command::Retrain(args) => ingest::retrain(&args),

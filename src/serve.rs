@@ -38,6 +38,12 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         load_ms = format!("{:.1}", stats.load_ms),
         "library loaded"
     );
+    if config.worker.threads == 0 {
+        tracing::info!(
+            shared = library.store().shared(),
+            "worker.threads = 0: a query node; uploads are queued for other processes' workers"
+        );
+    }
     let metrics = Arc::new(Metrics::new());
     let listener = {
         let m = metrics.clone();

@@ -2,7 +2,9 @@
 //! middle of a bulk ingest, and in the middle of a retrain, then restarted.
 //! Every acknowledged upload must end up as an intact shape, the index must
 //! match the store, no task may be lost, and a retrain killed before its
-//! switch must leave the old vocabulary current and usable.
+//! switch must leave the old vocabulary current and usable. It runs on
+//! the embedded sled store and on PostgreSQL (a throw-away cluster; the
+//! killed process's leases lapse after `worker.lease_s` = 2 s there).
 
 use std::collections::BTreeMap;
 use std::io::{BufRead, BufReader};
@@ -14,11 +16,32 @@ use heatseek_ingest::ranking::normalize_bag;
 use heatseek_ingest::{Library, Method, PipelineParams};
 use heatseek_mesh::shapes::{bent, capsule, ellipsoid, icosphere, rotation, torus, transformed};
 use heatseek_mesh::write::{self, GltfOptions, PlyEncoding};
-use heatseek_store::{content_hash, SledStore, Store, StoreOptions, TaskStatus};
+use heatseek_store::{content_hash, Store, StoreOptions, TaskStatus};
 use serde_json::Value;
 
+/// Where the store is: `url` empty for sled in the data directory.
+#[derive(Clone)]
+struct Backend {
+    url: String,
+}
+
+thread_local! {
+    static BACKEND: std::cell::RefCell<Backend> = const { std::cell::RefCell::new(Backend { url: String::new() }) };
+}
+
+fn backend() -> Backend {
+    BACKEND.with(|b| b.borrow().clone())
+}
+
 fn heatseek() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_heatseek"))
+    let mut c = Command::new(env!("CARGO_BIN_EXE_heatseek"));
+    let b = backend();
+    if !b.url.is_empty() {
+        c.env("HEATSEEK_STORE__URL", &b.url)
+            .env("HEATSEEK_WORKER__LEASE_S", "2")
+            .env("HEATSEEK_WORKER__POLL_MS", "100");
+    }
+    c
 }
 
 /// 24 small models in six formats.
@@ -83,7 +106,11 @@ fn of_kind<'a>(events: &'a [Value], kind: &str) -> Vec<&'a Value> {
 }
 
 fn open_library(data: &Path) -> Arc<Library> {
-    let store: Arc<dyn Store> = Arc::new(SledStore::open(data, StoreOptions::default()).unwrap());
+    let options = StoreOptions {
+        url: backend().url,
+        ..StoreOptions::default()
+    };
+    let store: Arc<dyn Store> = heatseek_store::open_store(data, &options).unwrap();
     Arc::new(Library::open(store, PipelineParams::default(), Default::default()).unwrap())
 }
 
@@ -131,6 +158,18 @@ fn check_consistent(data: &Path, files: &BTreeMap<String, String>) -> Arc<Librar
 
 #[test]
 fn sigkill_during_bulk_ingest_and_during_retrain_loses_nothing() {
+    sigkill_test(Backend { url: String::new() });
+}
+
+#[test]
+fn sigkill_during_bulk_ingest_and_during_retrain_loses_nothing_on_postgresql() {
+    sigkill_test(Backend {
+        url: heatseek_store::testpg::database(),
+    });
+}
+
+fn sigkill_test(b: Backend) {
+    BACKEND.with(|cell| *cell.borrow_mut() = b);
     let dir = tempfile::tempdir().unwrap();
     let models = dir.path().join("models");
     std::fs::create_dir(&models).unwrap();

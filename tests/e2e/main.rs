@@ -13,4 +13,5 @@ mod cli;
 mod crash;
 mod eval;
 mod inspect;
+mod multinode;
 mod server;

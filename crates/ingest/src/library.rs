@@ -16,8 +16,8 @@ use heatseek_descriptor::{Vocabulary, VocabularyParams};
 use heatseek_index::{Filter, Index, Metric, SearchParams};
 use heatseek_mesh::{same_content, Input, LoadOptions, Mesh, MeshDigest};
 use heatseek_store::{
-    now_ms, DuplicatePolicy, Encoding, IngestedShape, RetrainTask, ShapeId, ShapeRecord, Store,
-    Task, TaskKind, VocabularyRecord, VocabularyVersion,
+    now_ms, ChangeKind, DuplicatePolicy, Encoding, IngestedShape, RetrainTask, ShapeId,
+    ShapeRecord, Store, Task, TaskKind, VocabularyRecord, VocabularyVersion,
 };
 use serde::{Deserialize, Serialize};
 
@@ -114,6 +114,8 @@ pub enum LibraryError {
 struct Entry {
     name: Arc<str>,
     tag: u32,
+    /// The digest key (see [`Library::digests`]), to forget it on delete.
+    digest: Option<[u64; 3]>,
 }
 
 /// What searches read: one consistent version of everything.
@@ -228,6 +230,11 @@ pub struct Library {
     settings: crate::SettingsCheck,
     /// Shapes in the indexes, readable without the lock (health checks).
     count: std::sync::atomic::AtomicUsize,
+    /// A shared store's change feed position up to which the indexes are
+    /// current ([`Library::catch_up`]).
+    cursor: std::sync::atomic::AtomicU64,
+    /// Held while applying the feed (one follower at a time).
+    follow: Mutex<()>,
 }
 
 impl Library {
@@ -251,8 +258,16 @@ impl Library {
         ranking: RankingParams,
     ) -> Result<Library, LibraryError> {
         let start = Instant::now();
+        // A shared store: the feed position is read before the load, so that
+        // writes made during it are applied (again, harmlessly) afterwards.
+        let cursor = store.change_head()?;
         let current = store.current_vocabulary()?;
-        store.retain_encodings(current)?;
+        if !store.shared() {
+            // Encodings of a retrain that crashed before its switch. In a
+            // shared store they may be another process's retrain at work:
+            // the next switch removes them.
+            store.retain_encodings(current)?;
+        }
         let vocabulary = match current {
             Some(v) => Some(Arc::new(store.vocabulary(v)?.ok_or_else(|| {
                 heatseek_store::StoreError::Corrupt(format!("current vocabulary {v} is missing"))
@@ -287,10 +302,16 @@ impl Library {
             if let Some(d) = &r.digest {
                 digests.entry(d.key()).or_default().push(r.id);
             }
-            records.push((r.id, r.name, r.collection, r.shape_dna));
+            records.push((
+                r.id,
+                r.name,
+                r.collection,
+                r.shape_dna,
+                r.digest.map(|d| d.key()),
+            ));
             Ok(())
         })?;
-        for (id, name, collection, dna) in records {
+        for (id, name, collection, dna, digest) in records {
             let tag = snap.tag_for(collection.as_deref());
             snap.dna.insert_tagged(id, tag, &dna)?;
             snap.shapes.insert(
@@ -298,6 +319,7 @@ impl Library {
                 Entry {
                     name: name.into(),
                     tag,
+                    digest,
                 },
             );
         }
@@ -372,7 +394,197 @@ impl Library {
             state: RwLock::new(snap),
             writer: Mutex::new(()),
             load_ms: start.elapsed().as_secs_f64() * 1e3,
+            cursor: std::sync::atomic::AtomicU64::new(cursor),
+            follow: Mutex::new(()),
         })
+    }
+
+    /// Applies the writes of other processes to a shared store (its change
+    /// feed, [`Store::changes`]) to the in-memory indexes: shapes stored and
+    /// deleted, vocabulary switches. Returns the changes read. A no-op for a
+    /// store one process owns, whose writes all go through this library.
+    pub fn catch_up(&self) -> Result<usize, LibraryError> {
+        use std::sync::atomic::Ordering::SeqCst;
+        if !self.store.shared() {
+            return Ok(0);
+        }
+        let _f = self.follow.lock().unwrap_or_else(|e| e.into_inner());
+        let mut read = 0;
+        loop {
+            let changes = self.store.changes(self.cursor.load(SeqCst), 1000)?;
+            if changes.is_empty() {
+                return Ok(read);
+            }
+            read += changes.len();
+            for c in changes {
+                match c.what {
+                    ChangeKind::Stored(id) => self.apply_stored(id)?,
+                    ChangeKind::Deleted(id) => {
+                        let _w = self.lock_writer();
+                        self.forget(id);
+                    }
+                    ChangeKind::Vocabulary(v) => self.apply_switch(v)?,
+                }
+                self.cursor.store(c.seq, SeqCst);
+            }
+        }
+    }
+
+    /// The feed position the indexes are current to.
+    pub fn feed_position(&self) -> u64 {
+        self.cursor.load(std::sync::atomic::Ordering::SeqCst)
+    }
+
+    /// A shape another process stored: into the indexes, with its encoding
+    /// under the current vocabulary (from the store, or from its summary if
+    /// it was committed under an older version just before a switch).
+    fn apply_stored(&self, id: ShapeId) -> Result<(), LibraryError> {
+        if self.contains(id) {
+            return Ok(());
+        }
+        let Some(record) = self.store.shape(id)? else {
+            return Ok(()); // deleted since; its delete follows in the feed
+        };
+        let _w = self.lock_writer();
+        if self.contains(id) {
+            return Ok(());
+        }
+        let encoding = match self.vocabulary() {
+            None => None,
+            Some(v) => match self.store.encoding(v.version, id)? {
+                Some(e) => Some(e),
+                None => match self.store.summary(id)? {
+                    Some(s) => Some(reencode(&s, &v.vocabulary, v.ssbof_time)?),
+                    None => None,
+                },
+            },
+        };
+        self.insert_stored(&record, encoding.as_ref())
+    }
+
+    /// Adds a stored shape to the digests and indexes (writer lock held).
+    fn insert_stored(
+        &self,
+        record: &ShapeRecord,
+        encoding: Option<&Encoding>,
+    ) -> Result<(), LibraryError> {
+        let digest = record.digest.as_ref().map(MeshDigest::key);
+        if let Some(d) = digest {
+            self.digests
+                .lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .entry(d)
+                .or_default()
+                .push(record.id);
+        }
+        let mut s = self.write();
+        let tag = s.tag_for(record.collection.as_deref());
+        s.dna.insert_tagged(record.id, tag, &record.shape_dna)?;
+        if let Some(e) = encoding {
+            s.insert_encoding(record.id, tag, e, self.ranking.bag_normalization)?;
+        }
+        s.shapes.insert(
+            record.id,
+            Entry {
+                name: record.name.as_str().into(),
+                tag,
+                digest,
+            },
+        );
+        self.count
+            .store(s.shapes.len(), std::sync::atomic::Ordering::SeqCst);
+        Ok(())
+    }
+
+    /// Removes a shape from the digests and indexes (writer lock held).
+    fn forget(&self, id: ShapeId) {
+        let mut s = self.write();
+        let Some(entry) = s.shapes.remove(&id) else {
+            return;
+        };
+        if let Some(d) = entry.digest {
+            let mut digests = self.digests.lock().unwrap_or_else(|e| e.into_inner());
+            if let Some(ids) = digests.get_mut(&d) {
+                ids.retain(|&i| i != id);
+                if ids.is_empty() {
+                    digests.remove(&d);
+                }
+            }
+        }
+        self.count
+            .store(s.shapes.len(), std::sync::atomic::Ordering::SeqCst);
+        s.dna.remove(id);
+        if let Some(i) = &mut s.bof {
+            i.remove(id);
+        }
+        if let Some(i) = &mut s.ssbof {
+            i.remove(id);
+        }
+    }
+
+    /// Another process switched the vocabulary to `version`: the indexes
+    /// are rebuilt from its stored encodings (without the writer lock; the
+    /// shapes applied meanwhile are caught up under it) and swapped in one
+    /// step, so that no search sees two versions.
+    fn apply_switch(&self, version: VocabularyVersion) -> Result<(), LibraryError> {
+        if self.vocabulary().is_some_and(|v| v.version >= version) {
+            return Ok(());
+        }
+        let record = Arc::new(self.store.vocabulary(version)?.ok_or_else(|| {
+            heatseek_store::StoreError::Corrupt(format!("vocabulary {version} is missing"))
+        })?);
+        if record.vocabulary.signature != self.params.signature {
+            return Err(LibraryError::SignatureMismatch {
+                store: signature_name(&record.vocabulary.signature),
+                config: signature_name(&self.params.signature),
+            });
+        }
+        let started = Instant::now();
+        let (mut bof, mut ssbof) = encoding_indexes(record.vocabulary.words(), self.len())?;
+        self.store.scan_encodings(version, &mut |id, e| {
+            bof.insert(id, &self.ranked(&e.bof))
+                .and_then(|_| ssbof.insert(id, &self.ranked(&e.ssbof)))
+                .map_err(|e| heatseek_store::StoreError::Encode(e.to_string()))
+        })?;
+        let _w = self.lock_writer();
+        let tags: HashMap<ShapeId, u32> = self
+            .read()
+            .shapes
+            .iter()
+            .map(|(&id, e)| (id, e.tag))
+            .collect();
+        for &id in tags.keys() {
+            if !bof.contains(id) {
+                let e = match self.store.encoding(version, id)? {
+                    Some(e) => Some(e),
+                    None => match self.store.summary(id)? {
+                        Some(s) => Some(reencode(&s, &record.vocabulary, record.ssbof_time)?),
+                        None => None,
+                    },
+                };
+                if let Some(e) = e {
+                    bof.insert(id, &self.ranked(&e.bof))?;
+                    ssbof.insert(id, &self.ranked(&e.ssbof))?;
+                }
+            }
+        }
+        retag(&mut bof, &mut ssbof, &tags)?;
+        if ssbof.len() >= CODES_FROM {
+            ssbof.build_codes();
+        }
+        {
+            let mut s = self.write();
+            s.vocabulary = Some(record.clone());
+            s.bof = Some(bof);
+            s.ssbof = Some(ssbof);
+        }
+        tracing::info!(
+            vocabulary = version,
+            shapes = tags.len(),
+            ms = format!("{:.1}", started.elapsed().as_secs_f64() * 1e3),
+            "followed a vocabulary switch made by another process"
+        );
+        Ok(())
     }
 
     /// How the running pipeline settings compare with those the stored
@@ -718,7 +930,31 @@ impl Library {
     /// mesh processed at once are told apart too: the task records the
     /// shape it repeats, and with [`DuplicatePolicy::Skip`] it finishes
     /// without storing a shape.
+    ///
+    /// In a shared store another process may switch the vocabulary between
+    /// the encoding and the commit; the store then refuses the commit, and
+    /// it is made again after following the switch.
     pub fn commit(
+        &self,
+        task: &mut Task,
+        processed: &Processed,
+        load: &LoadOptions,
+    ) -> Result<Committed, LibraryError> {
+        let mut round = 0;
+        loop {
+            match self.commit_once(task, processed, load) {
+                Err(LibraryError::Store(heatseek_store::StoreError::StaleVocabulary {
+                    ..
+                })) if round < 10 => {
+                    round += 1;
+                    self.catch_up()?;
+                }
+                r => return r,
+            }
+        }
+    }
+
+    fn commit_once(
         &self,
         task: &mut Task,
         processed: &Processed,
@@ -776,27 +1012,7 @@ impl Library {
             thumbnail: processed.thumbnail.clone(),
         };
         self.store.finish_ingest(task, Some(&shape))?;
-        self.digests
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .entry(processed.digest.key())
-            .or_default()
-            .push(record.id);
-        let mut s = self.write();
-        let tag = s.tag_for(record.collection.as_deref());
-        s.dna.insert_tagged(record.id, tag, &record.shape_dna)?;
-        if let Some((_, e)) = &shape.encoding {
-            s.insert_encoding(record.id, tag, e, self.ranking.bag_normalization)?;
-        }
-        s.shapes.insert(
-            record.id,
-            Entry {
-                name: record.name.as_str().into(),
-                tag,
-            },
-        );
-        self.count
-            .store(s.shapes.len(), std::sync::atomic::Ordering::SeqCst);
+        self.insert_stored(&record, shape.encoding.as_ref().map(|(_, e)| e))?;
         Ok(Committed::Stored(Box::new(record)))
     }
 
@@ -804,26 +1020,7 @@ impl Library {
     pub fn delete(&self, id: ShapeId) -> Result<Option<ShapeRecord>, LibraryError> {
         let _w = self.lock_writer();
         let removed = self.store.delete_shape(id)?;
-        if let Some(d) = removed.as_ref().and_then(|r| r.digest.as_ref()) {
-            let mut digests = self.digests.lock().unwrap_or_else(|e| e.into_inner());
-            if let Some(ids) = digests.get_mut(&d.key()) {
-                ids.retain(|&i| i != id);
-                if ids.is_empty() {
-                    digests.remove(&d.key());
-                }
-            }
-        }
-        let mut s = self.write();
-        s.shapes.remove(&id);
-        self.count
-            .store(s.shapes.len(), std::sync::atomic::Ordering::SeqCst);
-        s.dna.remove(id);
-        if let Some(i) = &mut s.bof {
-            i.remove(id);
-        }
-        if let Some(i) = &mut s.ssbof {
-            i.remove(id);
-        }
+        self.forget(id);
         Ok(removed)
     }
 
@@ -1011,24 +1208,31 @@ impl Library {
             bof.remove(id);
             ssbof.remove(id);
         }
-        // Tags follow the collections of the live snapshot (re-inserted only
-        // where they differ from the untagged insert above).
-        let ids: Vec<ShapeId> = bof.ids().to_vec();
-        for id in ids {
-            let tag = tags[&id];
-            if bof.tag(id) != Some(tag) {
-                let (b, s) = (
-                    bof.get(id).unwrap().to_vec(),
-                    ssbof.get(id).unwrap().to_vec(),
-                );
-                bof.insert_tagged(id, tag, &b)?;
-                ssbof.insert_tagged(id, tag, &s)?;
-            }
-        }
+        retag(&mut bof, &mut ssbof, &tags)?;
         if ssbof.len() >= CODES_FROM {
             ssbof.build_codes();
         }
-        self.store.set_current_vocabulary(version)?;
+        // A shared store refuses the switch while shapes committed by other
+        // processes lack an encoding of the new version: encode, retry.
+        let mut round = 0;
+        loop {
+            round += 1;
+            match self.store.set_current_vocabulary(version) {
+                Err(heatseek_store::StoreError::MissingEncodings { shapes, .. }) if round < 20 => {
+                    let mut late = Vec::new();
+                    for id in shapes {
+                        if let Some(summary) = self.store.summary(id)? {
+                            late.push((
+                                id,
+                                reencode(&summary, &record.vocabulary, record.ssbof_time)?,
+                            ));
+                        }
+                    }
+                    self.store.put_encodings(version, &late)?;
+                }
+                r => break r?,
+            }
+        }
         {
             let mut s = self.write();
             s.vocabulary = Some(record.clone());
@@ -1040,4 +1244,32 @@ impl Library {
         self.store.retain_encodings(Some(version))?;
         Ok(record)
     }
+}
+
+/// Re-inserts the encodings whose index tag (collection) differs from the
+/// live snapshot's `tags`, and drops those of shapes no longer in it.
+fn retag(
+    bof: &mut Index,
+    ssbof: &mut Index,
+    tags: &HashMap<ShapeId, u32>,
+) -> Result<(), LibraryError> {
+    let ids: Vec<ShapeId> = bof.ids().to_vec();
+    for id in ids {
+        match tags.get(&id) {
+            None => {
+                bof.remove(id);
+                ssbof.remove(id);
+            }
+            Some(&tag) if bof.tag(id) != Some(tag) => {
+                let (b, s) = (
+                    bof.get(id).unwrap().to_vec(),
+                    ssbof.get(id).unwrap().to_vec(),
+                );
+                bof.insert_tagged(id, tag, &b)?;
+                ssbof.insert_tagged(id, tag, &s)?;
+            }
+            Some(_) => {}
+        }
+    }
+    Ok(())
 }

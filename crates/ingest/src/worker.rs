@@ -4,6 +4,15 @@
 //! keeps only their ids in memory. At start it re-queues every unfinished
 //! task (one found `processing` was interrupted by a crash and runs again:
 //! ingestion is idempotent because the shape id was fixed at enqueue time).
+//!
+//! On a store that several processes share (PostgreSQL, [`Store::shared`])
+//! the queue is the store's: each thread leases the oldest waiting task
+//! ([`Store::lease_task`]), a housekeeping thread renews the leases this
+//! process holds every third of `lease_s`, and a task whose worker died
+//! goes to another worker once its lease lapses; a task leased
+//! `max_attempts` times ends `failed`. The same thread keeps the library
+//! current with the other processes' writes ([`Library::catch_up`], every
+//! `follow_ms`) and reads the queue depth.
 
 use std::collections::VecDeque;
 use std::panic::AssertUnwindSafe;
@@ -42,6 +51,17 @@ pub struct WorkerConfig {
     /// Train the first vocabulary by itself once the library holds this many
     /// shapes (0: never).
     pub auto_train_after: usize,
+    /// Shared store: how long a lease on a task lasts without renewal, in
+    /// seconds (a killed worker's task moves on after at most this long).
+    pub lease_s: u64,
+    /// Shared store: leases a task may take before it ends `failed` (a task
+    /// that keeps killing its workers).
+    pub max_attempts: u32,
+    /// Shared store: how often an idle thread asks for a task, in ms.
+    pub poll_ms: u64,
+    /// Shared store: how often the other processes' writes are applied to
+    /// the in-memory indexes, in ms.
+    pub follow_ms: u64,
 }
 
 impl Default for WorkerConfig {
@@ -49,6 +69,10 @@ impl Default for WorkerConfig {
         WorkerConfig {
             threads: 1,
             auto_train_after: 20,
+            lease_s: 30,
+            max_attempts: 3,
+            poll_ms: 500,
+            follow_ms: 200,
         }
     }
 }
@@ -72,12 +96,19 @@ struct Inner {
     /// The process's memory budget (see [`crate::admission`]): each ingest
     /// task reserves its estimate before it loads the model.
     budget: Option<Arc<MemoryBudget>>,
+    /// The store is shared: tasks are leased from it.
+    shared: bool,
+    /// Shared store: tasks waiting, as last read.
+    depth: AtomicUsize,
 }
 
 /// Background threads processing the task queue.
 pub struct Worker {
     inner: Arc<Inner>,
     threads: Mutex<Vec<JoinHandle<()>>>,
+    housekeeping: Mutex<Option<JoinHandle<()>>>,
+    /// Stops the housekeeping thread (after the task threads).
+    stop_housekeeping: Arc<(Mutex<bool>, Condvar)>,
 }
 
 impl Worker {
@@ -101,9 +132,16 @@ impl Worker {
         budget: Option<Arc<MemoryBudget>>,
     ) -> Result<Worker, LibraryError> {
         let store = library.store().clone();
+        let shared = store.shared();
         let mut queue = VecDeque::new();
         let mut retrain_pending = false;
-        for mut task in store.unfinished_tasks()? {
+        // A shared store's unfinished tasks belong to whoever leases them.
+        let unfinished = if shared {
+            Vec::new()
+        } else {
+            store.unfinished_tasks()?
+        };
+        for mut task in unfinished {
             if task.status == TaskStatus::Processing {
                 task.status = TaskStatus::Enqueued;
                 store.put_task(&task)?;
@@ -124,19 +162,41 @@ impl Worker {
             finished: AtomicUsize::new(0),
             listener,
             budget,
+            shared,
+            depth: AtomicUsize::new(0),
         });
-        let threads = (0..config.threads.max(1))
+        if shared {
+            inner.depth.store(store.queue_depth()?, Ordering::SeqCst);
+        }
+        // `threads = 0`: a query node, which computes nothing in the background.
+        let threads = (0..config.threads)
             .map(|i| {
                 let inner = inner.clone();
                 std::thread::Builder::new()
                     .name(format!("heatseek-worker-{i}"))
-                    .spawn(move || inner.run())
+                    .spawn(move || {
+                        if inner.shared {
+                            inner.run_leased()
+                        } else {
+                            inner.run()
+                        }
+                    })
                     .expect("spawn worker thread")
             })
             .collect();
+        let stop_housekeeping = Arc::new((Mutex::new(false), Condvar::new()));
+        let housekeeping = shared.then(|| {
+            let (inner, stop) = (inner.clone(), stop_housekeeping.clone());
+            std::thread::Builder::new()
+                .name("heatseek-housekeeping".into())
+                .spawn(move || inner.housekeeping(&stop))
+                .expect("spawn housekeeping thread")
+        });
         Ok(Worker {
             inner,
             threads: Mutex::new(threads),
+            housekeeping: Mutex::new(housekeeping),
+            stop_housekeeping,
         })
     }
 
@@ -144,16 +204,30 @@ impl Worker {
         &self.inner.library
     }
 
-    /// Hands acknowledged tasks to the threads.
+    /// Hands acknowledged tasks to the threads (on a shared store they are
+    /// in its queue already: the threads are only woken).
     pub fn submit(&self, tasks: &[TaskId]) {
         let mut q = self.inner.lock_queue();
-        q.extend(tasks.iter().copied());
+        if self.inner.shared {
+            self.inner.depth.fetch_add(tasks.len(), Ordering::SeqCst);
+        } else {
+            q.extend(tasks.iter().copied());
+        }
         self.inner.ready.notify_all();
     }
 
-    /// Tasks waiting (not counting those being processed).
+    /// Tasks waiting (not counting those being processed); on a shared
+    /// store, the whole queue's, as last read (every `follow_ms`).
     pub fn queue_len(&self) -> usize {
+        if self.inner.shared {
+            return self.inner.depth.load(Ordering::SeqCst);
+        }
         self.inner.lock_queue().len()
+    }
+
+    /// Whether the queue is a shared store's (leased tasks).
+    pub fn is_shared(&self) -> bool {
+        self.inner.shared
     }
 
     /// Tasks being processed now.
@@ -198,7 +272,10 @@ impl Worker {
     /// Blocks until the queue is empty and no task is being processed.
     pub fn wait_idle(&self) {
         let mut q = self.inner.lock_queue();
-        while !(q.is_empty() && self.inner.busy.load(Ordering::SeqCst) == 0) {
+        while !(q.is_empty()
+            && self.inner.busy.load(Ordering::SeqCst) == 0
+            && (!self.inner.shared || self.inner.depth.load(Ordering::SeqCst) == 0))
+        {
             q = self
                 .inner
                 .progress
@@ -217,6 +294,18 @@ impl Worker {
         let threads = std::mem::take(&mut *self.threads.lock().unwrap_or_else(|e| e.into_inner()));
         for t in threads {
             let _ = t.join();
+        }
+        // Leases are renewed until the last task is finished.
+        let (flag, cv) = &*self.stop_housekeeping;
+        *flag.lock().unwrap_or_else(|e| e.into_inner()) = true;
+        cv.notify_all();
+        if let Some(h) = self
+            .housekeeping
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .take()
+        {
+            let _ = h.join();
         }
     }
 }
@@ -248,6 +337,13 @@ impl Inner {
                 }
             };
             let outcome = std::panic::catch_unwind(AssertUnwindSafe(|| self.run_task(id)));
+            self.report(id, outcome);
+        }
+    }
+
+    /// What a finished task tells the log and the listener.
+    fn report(&self, id: TaskId, outcome: std::thread::Result<Result<Option<Task>, LibraryError>>) {
+        {
             match outcome {
                 Ok(Ok(Some(task))) => {
                     if let Some(l) = &self.listener {
@@ -255,6 +351,13 @@ impl Inner {
                     }
                 }
                 Ok(Ok(None)) => {}
+                Ok(Err(LibraryError::Store(heatseek_store::StoreError::LeaseLost(_)))) => {
+                    tracing::warn!(
+                        task = id,
+                        "the task's lease lapsed before it finished (another worker took it): \
+                         this result is discarded"
+                    )
+                }
                 Ok(Err(e)) => tracing::error!(task = id, error = %e, "task could not be recorded"),
                 Err(_) => tracing::error!(task = id, "task panicked"),
             }
@@ -262,6 +365,113 @@ impl Inner {
             let _q = self.lock_queue();
             self.busy.fetch_sub(1, Ordering::SeqCst);
             self.progress.notify_all();
+        }
+    }
+
+    fn lease(&self) -> Duration {
+        Duration::from_secs(self.config.lease_s.max(1))
+    }
+
+    /// A thread's loop over a shared store's queue: lease, run, repeat;
+    /// asks again every `poll_ms` when nothing is waiting.
+    fn run_leased(&self) {
+        let store = self.library.store().clone();
+        let poll = Duration::from_millis(self.config.poll_ms.max(10));
+        loop {
+            if self.stop.load(Ordering::SeqCst) {
+                return;
+            }
+            let leased = {
+                // counted busy before the lease, so that a shutdown waits
+                let _q = self.lock_queue();
+                self.busy.fetch_add(1, Ordering::SeqCst);
+                drop(_q);
+                store.lease_task(self.lease(), self.config.max_attempts.max(1))
+            };
+            let task = match leased {
+                Ok(l) => {
+                    for t in &l.abandoned {
+                        tracing::error!(
+                            task = t.id,
+                            attempts = t.attempts,
+                            error = t.error.as_ref().map(|e| e.message.as_str()).unwrap_or(""),
+                            "task abandoned"
+                        );
+                        if let Some(listener) = &self.listener {
+                            listener(t);
+                        }
+                    }
+                    l.task
+                }
+                Err(e) => {
+                    tracing::warn!(error = %e, "cannot lease a task; retrying");
+                    None
+                }
+            };
+            match task {
+                Some(task) => {
+                    let id = task.id;
+                    let outcome = std::panic::catch_unwind(AssertUnwindSafe(|| self.execute(task)));
+                    self.report(id, outcome);
+                }
+                None => {
+                    let q = self.lock_queue();
+                    self.busy.fetch_sub(1, Ordering::SeqCst);
+                    self.progress.notify_all();
+                    if self.stop.load(Ordering::SeqCst) {
+                        return;
+                    }
+                    let _ = self.ready.wait_timeout(q, poll);
+                }
+            }
+        }
+    }
+
+    /// Renews this process's leases, follows the other processes' writes,
+    /// reads the queue depth; until `stop`.
+    fn housekeeping(&self, stop: &(Mutex<bool>, Condvar)) {
+        let store = self.library.store().clone();
+        let tick = Duration::from_millis(self.config.follow_ms.clamp(10, 5000));
+        let renew_every = self.lease() / 3;
+        let mut renewed = Instant::now();
+        let (flag, cv) = stop;
+        let mut stopped = flag.lock().unwrap_or_else(|e| e.into_inner());
+        while !*stopped {
+            drop(stopped);
+            if renewed.elapsed() >= renew_every {
+                renewed = Instant::now();
+                match store.renew_leases(self.lease()) {
+                    Ok(lost) => {
+                        for id in lost {
+                            tracing::warn!(
+                                task = id,
+                                "lost the lease on a task being processed \
+                                (renewed too late); its result will be discarded"
+                            );
+                        }
+                    }
+                    Err(e) => tracing::warn!(error = %e, "cannot renew leases"),
+                }
+            }
+            if let Err(e) = self.library.catch_up() {
+                tracing::warn!(error = %e, "cannot follow the store's change feed");
+            }
+            match store.queue_depth() {
+                Ok(n) => {
+                    if self.depth.swap(n, Ordering::SeqCst) != n {
+                        let _q = self.lock_queue();
+                        self.progress.notify_all();
+                    }
+                }
+                Err(e) => tracing::warn!(error = %e, "cannot read the queue depth"),
+            }
+            stopped = flag.lock().unwrap_or_else(|e| e.into_inner());
+            if !*stopped {
+                stopped = cv
+                    .wait_timeout(stopped, tick)
+                    .unwrap_or_else(|e| e.into_inner())
+                    .0;
+            }
         }
     }
 
@@ -279,6 +489,13 @@ impl Inner {
         task.started_ms = Some(now_ms());
         task.attempts += 1;
         store.put_task(&task)?;
+        self.execute(task)
+    }
+
+    /// Runs a task marked `processing` (and, on a shared store, leased) to
+    /// its end and records it.
+    fn execute(&self, mut task: Task) -> Result<Option<Task>, LibraryError> {
+        let store = self.library.store().clone();
         let start = Instant::now();
         match task.kind.clone() {
             TaskKind::Ingest(ingest) => {
@@ -420,6 +637,16 @@ impl Inner {
         if self.retrain_pending.swap(true, Ordering::SeqCst) {
             return Ok(());
         }
+        // Another process may have asked already (two processes can still
+        // both ask at once: the second retrain then makes a second version).
+        if self.shared
+            && store
+                .unfinished_tasks()?
+                .iter()
+                .any(|t| matches!(t.kind, TaskKind::Retrain(_)))
+        {
+            return Ok(());
+        }
         let task = store.enqueue_retrain(RetrainTask::default())?;
         tracing::info!(
             task = task.id,
@@ -427,7 +654,9 @@ impl Inner {
             "training the first vocabulary"
         );
         let mut q = self.lock_queue();
-        q.push_back(task.id);
+        if !self.shared {
+            q.push_back(task.id);
+        }
         self.ready.notify_all();
         Ok(())
     }

@@ -283,6 +283,22 @@ pub trait Store: Send + Sync {
             "this store is used by one process, which queues its tasks in memory",
         ))
     }
+    /// Marks task `id` `processing` for this process (counting an attempt):
+    /// on a shared store, leases it if it is enqueued or its lease lapsed;
+    /// `None` when it is finished, gone, or held by another process.
+    fn claim_task(&self, id: TaskId, _lease: Duration) -> Result<Option<Task>> {
+        let Some(mut task) = self.task(id)? else {
+            return Ok(None);
+        };
+        if task.status.is_finished() {
+            return Ok(None);
+        }
+        task.status = TaskStatus::Processing;
+        task.started_ms = Some(now_ms());
+        task.attempts += 1;
+        self.put_task(&task)?;
+        Ok(Some(task))
+    }
     /// Extends every lease this process holds; returns the tasks whose lease
     /// was lost (their results will be refused).
     fn renew_leases(&self, _lease: Duration) -> Result<Vec<TaskId>> {

@@ -786,6 +786,42 @@ impl Store for PgStore {
         Ok(crate::Leased { task, abandoned })
     }
 
+    fn claim_task(&self, task: TaskId, lease: Duration) -> Result<Option<Task>> {
+        let owner = self.owner.clone();
+        let lease_ms = lease.as_millis().min(i64::MAX as u128) as f64;
+        let claimed = self.pool.run(move |c| {
+            let mut tx = c.transaction()?;
+            let Some(row) = tx.query_opt(
+                "SELECT value FROM tasks WHERE id = $1 AND (status = 'enqueued' OR \
+                 (status = 'processing' AND lease_until < now())) FOR UPDATE",
+                &[&id(task)],
+            )?
+            else {
+                return Ok(None);
+            };
+            let mut t = decode_task(row.get(0))?;
+            t.status = TaskStatus::Processing;
+            t.attempts += 1;
+            t.started_ms = Some(now_ms());
+            let token: i64 = tx.query_one("SELECT nextval('lease_tokens')", &[])?.get(0);
+            tx.execute(
+                "UPDATE tasks SET status = 'processing', value = $2, lease_owner = $3, \
+                 lease_token = $4, lease_until = now() + $5 * interval '1 millisecond' \
+                 WHERE id = $1",
+                &[&id(task), &task_value(&t)?, &owner, &token, &lease_ms],
+            )?;
+            tx.commit()?;
+            Ok(Some((t, token)))
+        })?;
+        Ok(claimed.map(|(t, token)| {
+            self.held
+                .lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .insert(t.id, token);
+            t
+        }))
+    }
+
     fn renew_leases(&self, lease: Duration) -> Result<Vec<TaskId>> {
         let held: Vec<(TaskId, i64)> = self
             .held

@@ -1,0 +1,286 @@
+//! Several processes on one PostgreSQL database, as on several machines:
+//! two query nodes (`heatseek serve` with `worker.threads = 0`) and two
+//! `heatseek worker` processes. Uploads go to both nodes; one worker is
+//! SIGKILLed while it computes and started again. Every acknowledged upload
+//! must become exactly one succeeded shape, both nodes must rank alike, and
+//! a retrain and a delete made through one node must reach the other
+//! within 2 s. The database is a throw-away cluster the test starts
+//! (`heatseek_store::testpg`).
+
+use std::io::Read;
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use heatseek_mesh::shapes::{bent, capsule, ellipsoid, icosphere, torus};
+use heatseek_mesh::write;
+use serde_json::Value;
+
+use crate::common::{call, get, Server};
+
+/// A `heatseek worker` process, its log in a file.
+struct WorkerProcess {
+    child: Child,
+    log: std::path::PathBuf,
+}
+
+impl WorkerProcess {
+    fn start(dir: &Path, name: &str, env: &[(&str, &str)]) -> WorkerProcess {
+        let log = dir.join(format!("{name}.log"));
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_heatseek"));
+        cmd.arg("worker")
+            .arg("--data")
+            .arg(dir.join(name))
+            .args(["--health-s", "1"])
+            .env("HEATSEEK_LOG", "info")
+            .env("HEATSEEK_WORKER__AUTO_TRAIN_AFTER", "0")
+            .env("HEATSEEK_PIPELINE__EIGENPAIRS", "120")
+            .env("HEATSEEK_PIPELINE__THREADS", "1")
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(std::fs::File::create(&log).unwrap());
+        for (k, v) in env {
+            cmd.env(k, v);
+        }
+        WorkerProcess {
+            child: cmd.spawn().expect("spawn heatseek worker"),
+            log,
+        }
+    }
+
+    fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    fn log(&self) -> String {
+        let mut s = String::new();
+        if let Ok(mut f) = std::fs::File::open(&self.log) {
+            let _ = f.read_to_string(&mut s);
+        }
+        s
+    }
+
+    /// SIGTERM, and a clean exit within a minute.
+    fn stop(mut self) -> String {
+        let ok = Command::new("kill")
+            .args(["-TERM", &self.pid().to_string()])
+            .status()
+            .unwrap()
+            .success();
+        assert!(ok);
+        let start = Instant::now();
+        loop {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                assert!(status.success(), "clean exit, got {status}: {}", self.log());
+                break;
+            }
+            assert!(
+                start.elapsed() < Duration::from_secs(60),
+                "worker did not stop"
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let log = self.log();
+        std::mem::forget(self);
+        log
+    }
+}
+
+impl Drop for WorkerProcess {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// A SQL query's first column of every row, as text (the test reads the
+/// lease columns, which the HTTP API does not show).
+fn sql(url: &str, query: &str) -> Vec<String> {
+    let (url, query) = (url.to_string(), query.to_string());
+    std::thread::spawn(move || {
+        let mut c = postgres::Client::connect(&url, postgres::NoTls).unwrap();
+        c.query(query.as_str(), &[])
+            .unwrap()
+            .iter()
+            .map(|r| r.get::<_, String>(0))
+            .collect()
+    })
+    .join()
+    .unwrap()
+}
+
+/// 24 distinct models, large enough (2–3k vertices) that a solve takes a while.
+fn models() -> Vec<(String, Vec<u8>)> {
+    (0..24)
+        .map(|i| {
+            let f = i as f64;
+            let mesh = match i % 4 {
+                0 => bent(&capsule(0.3, 1.5 + 0.05 * f, 4), 1.0 + f),
+                1 => torus(1.0, 0.3 + 0.01 * f, 70, 30),
+                2 => ellipsoid(1.0, 0.6 + 0.01 * f, 0.4, 4),
+                _ => icosphere(1.0 + f, 4),
+            };
+            (format!("m{i:02}.off"), write::off(&mesh))
+        })
+        .collect()
+}
+
+/// Polls `f` until it is true; returns how long it took, or panics after `limit`.
+fn within(limit: Duration, what: &str, mut f: impl FnMut() -> bool) -> Duration {
+    let start = Instant::now();
+    loop {
+        if f() {
+            return start.elapsed();
+        }
+        assert!(start.elapsed() < limit, "{what}: not within {limit:?}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn similar(node: &Server, id: u64) -> Value {
+    let a = get(&node.url(&format!("/shapes/{id}/similar?k=10")));
+    assert_eq!(a.status, 200, "{}", String::from_utf8_lossy(&a.bytes));
+    a.json()
+}
+
+#[test]
+fn two_query_nodes_and_two_workers_share_one_postgresql_library() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = heatseek_store::testpg::database();
+    let shared: Vec<(&str, &str)> = vec![("HEATSEEK_STORE__URL", db.as_str())];
+    let query_env: Vec<(&str, &str)> = shared
+        .iter()
+        .copied()
+        .chain([("HEATSEEK_WORKER__THREADS", "0")])
+        .collect();
+    let worker_env: Vec<(&str, &str)> = shared
+        .iter()
+        .copied()
+        .chain([
+            ("HEATSEEK_WORKER__LEASE_S", "2"),
+            ("HEATSEEK_WORKER__POLL_MS", "100"),
+        ])
+        .collect();
+    let q1 = Server::start(&dir.path().join("q1"), &query_env);
+    let q2 = Server::start(&dir.path().join("q2"), &query_env);
+    let w1 = WorkerProcess::start(dir.path(), "w1", &worker_env);
+    let w2 = WorkerProcess::start(dir.path(), "w2", &worker_env);
+
+    // 24 uploads, alternately through each node, acknowledged with 202.
+    let mut acknowledged = Vec::new();
+    for (i, (name, bytes)) in models().iter().enumerate() {
+        let node = if i % 2 == 0 { &q1 } else { &q2 };
+        let a = call(
+            "POST",
+            &node.url(&format!("/shapes?name={name}")),
+            Some((bytes, "application/octet-stream")),
+            &[],
+        );
+        assert_eq!(a.status, 202, "{}", String::from_utf8_lossy(&a.bytes));
+        let v = a.json();
+        acknowledged.push((
+            v["task"]["id"].as_u64().unwrap(),
+            v["shape"].as_u64().unwrap(),
+        ));
+    }
+
+    // SIGKILL w1 while it holds a task, then start it again.
+    let owner = format!("%:{}", w1.pid());
+    let mut killed = Vec::new();
+    within(Duration::from_secs(120), "w1 computing", || {
+        killed = sql(
+            &db,
+            &format!(
+                "SELECT id::text FROM tasks WHERE status = 'processing' AND lease_owner LIKE '{owner}'"
+            ),
+        );
+        !killed.is_empty()
+    });
+    let mut w1 = w1;
+    w1.child.kill().unwrap();
+    w1.child.wait().unwrap();
+    drop(w1);
+    let killed: u64 = killed[0].parse().unwrap();
+    let w1 = WorkerProcess::start(dir.path(), "w1b", &worker_env);
+
+    // Every acknowledged upload ends as exactly one succeeded shape.
+    for &(task, shape) in &acknowledged {
+        let mut t = Value::Null;
+        within(Duration::from_secs(300), "tasks finished", || {
+            t = get(&q2.url(&format!("/tasks/{task}"))).json();
+            t["status"] == "succeeded" || t["status"] == "failed"
+        });
+        assert_eq!(t["status"], "succeeded", "{t}");
+        assert_eq!(t["shape"], shape, "{t}");
+        if task == killed {
+            assert!(t["attempts"].as_u64().unwrap() >= 2, "ran again: {t}");
+        }
+    }
+    let mut shapes: Vec<u64> = acknowledged.iter().map(|a| a.1).collect();
+    shapes.sort();
+    shapes.dedup();
+    assert_eq!(shapes.len(), 24);
+    for node in [&q1, &q2] {
+        within(Duration::from_secs(2), "index current", || {
+            get(&node.url("/health")).json()["shapes"] == 24
+        });
+        let listing = get(&node.url("/shapes?limit=100")).json();
+        assert_eq!(listing["total"], 24, "{listing}");
+        let listed: Vec<u64> = listing["results"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|r| r["id"].as_u64().unwrap())
+            .collect();
+        assert_eq!(listed, shapes, "each upload stored once");
+    }
+
+    // A retrain through q1 (run by a worker) is current on both nodes.
+    let a = call(
+        "POST",
+        &q1.url("/vocabulary/retrain?wait=true"),
+        Some((b"{\"words\": 16}", "application/json")),
+        &[],
+    );
+    assert_eq!(a.status, 200, "{}", String::from_utf8_lossy(&a.bytes));
+    let version = a.json()["task"]["vocabulary"].as_u64().unwrap();
+    for node in [&q1, &q2] {
+        let took = within(Duration::from_secs(2), "vocabulary switch seen", || {
+            get(&node.url("/vocabulary")).json()["current"]["version"] == version
+        });
+        eprintln!(
+            "vocabulary {version} current on {} after {took:?}",
+            node.base
+        );
+    }
+    for &id in &shapes[..4] {
+        let (a, b) = (similar(&q1, id), similar(&q2, id));
+        assert_eq!(a["vocabulary"], version);
+        assert_eq!(b["vocabulary"], version);
+        assert_eq!(a["matches"].as_array().unwrap().len(), 10);
+        assert_eq!(a["matches"], b["matches"], "the same ranking on both nodes");
+    }
+
+    // A delete through q1 is gone from q2 within 2 s.
+    let victim = shapes[5];
+    let a = call("DELETE", &q1.url(&format!("/shapes/{victim}")), None, &[]);
+    assert_eq!(a.status, 200);
+    let took = within(Duration::from_secs(2), "delete seen on q2", || {
+        get(&q2.url(&format!("/shapes/{victim}/similar"))).status == 404
+    });
+    eprintln!("delete seen on q2 after {took:?}");
+    let ranked = similar(&q2, shapes[4]);
+    assert!(ranked["matches"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|m| m["id"] != victim));
+
+    // Clean stops; the workers logged their health.
+    let log = w1.stop();
+    assert!(log.contains("worker healthy"), "{log}");
+    assert!(log.contains("worker stopped"), "{log}");
+    w2.stop();
+    q1.stop();
+    q2.stop();
+}
