@@ -3,6 +3,7 @@
 //! ```text
 //! heatseek bench store --data DIR [--json]          an existing store
 //! heatseek bench store --synthetic 100000 [--json]  a fresh store of synthetic shapes
+//! heatseek bench store --synthetic 100000 --store-url postgres://…   the same in an empty PostgreSQL database
 //! ```
 //! Reports the encoded size of each shape's values (record, summary,
 //! encoding) as a distribution and by mesh size, the rate at which shapes are
@@ -18,7 +19,9 @@ use heatseek_descriptor::{PointSet, ShapeSummary, SigmaRule, Vocabulary, Vocabul
 use heatseek_ingest::{reencode, Library, Method};
 use heatseek_mesh::{MeshStats, RepairReport};
 use heatseek_spectral::rng::SplitMix64;
-use heatseek_store::{Encoding, ShapeRecord, SledStore, SpectrumInfo, Store, VocabularyRecord};
+use heatseek_store::{
+    BenchShape, Encoding, PgStore, ShapeRecord, SledStore, SpectrumInfo, Store, VocabularyRecord,
+};
 use rayon::prelude::*;
 use serde_json::json;
 
@@ -33,6 +36,11 @@ pub struct StoreArgs {
     /// folder) and measure it.
     #[arg(long)]
     synthetic: Option<usize>,
+    /// With --synthetic: write the shapes into this (empty) PostgreSQL
+    /// database instead of a temporary sled store; the figures that read
+    /// sled's files (record sizes, disk) are left out.
+    #[arg(long, requires = "synthetic")]
+    store_url: Option<String>,
     /// Words of the synthetic vocabulary.
     #[arg(long, default_value_t = 48)]
     words: usize,
@@ -63,6 +71,27 @@ fn percentile(sorted: &[usize], p: f64) -> usize {
 
 pub fn run(args: &StoreArgs) -> anyhow::Result<ExitCode> {
     let config = Config::load(None)?;
+    if let (Some(url), Some(n)) = (&args.store_url, args.synthetic) {
+        let store = Arc::new(PgStore::open(url, config.store.clone())?);
+        anyhow::ensure!(
+            store.shape_count()? == 0,
+            "the database at --store-url already holds shapes; give an empty one"
+        );
+        let t = Instant::now();
+        synthesize(
+            &*store,
+            &|b| Ok(store.bench_import(b)?),
+            n,
+            args.words,
+            &config,
+        )?;
+        eprintln!(
+            "wrote {n} synthetic shapes into PostgreSQL in {:.1} s",
+            t.elapsed().as_secs_f64()
+        );
+        let mut report = serde_json::Map::new();
+        return measure(args, &config, store, &mut report);
+    }
     let tmp;
     let path = match (&args.data, args.synthetic) {
         (Some(d), _) => d.clone(),
@@ -70,7 +99,16 @@ pub fn run(args: &StoreArgs) -> anyhow::Result<ExitCode> {
             tmp = tempfile::tempdir_in(".")?;
             let p = tmp.path().join("store");
             let t = Instant::now();
-            synthesize(&p, n, args.words, &config)?;
+            let store = SledStore::open(&p, config.store.clone())?;
+            synthesize(
+                &store,
+                &|b| Ok(store.bench_import(b)?),
+                n,
+                args.words,
+                &config,
+            )?;
+            store.flush()?;
+            drop(store);
             eprintln!(
                 "wrote {n} synthetic shapes in {:.1} s",
                 t.elapsed().as_secs_f64()
@@ -80,7 +118,6 @@ pub fn run(args: &StoreArgs) -> anyhow::Result<ExitCode> {
         (None, None) => anyhow::bail!("give --data DIR or --synthetic N"),
     };
     let store = Arc::new(SledStore::open(&path, config.store.clone())?);
-    let dyn_store: Arc<dyn Store> = store.clone();
     let mut report = serde_json::Map::new();
 
     // Sizes.
@@ -150,6 +187,22 @@ pub fn run(args: &StoreArgs) -> anyhow::Result<ExitCode> {
         "on disk: {:.1} MiB",
         store.size_on_disk()? as f64 / (1 << 20) as f64
     );
+    measure(args, &config, store, &mut report)
+}
+
+/// Index load, re-encoding rate, retrain and search latency of a store.
+fn measure(
+    args: &StoreArgs,
+    config: &Config,
+    dyn_store: Arc<dyn Store>,
+    report: &mut serde_json::Map<String, serde_json::Value>,
+) -> anyhow::Result<ExitCode> {
+    let store = &dyn_store;
+    let mut sizes = Vec::new();
+    store.scan_shapes(&mut |r| {
+        sizes.push((r.stats.vertices, r.id));
+        Ok(())
+    })?;
 
     // Index load.
     let mut loads = Vec::new();
@@ -312,7 +365,7 @@ pub fn run(args: &StoreArgs) -> anyhow::Result<ExitCode> {
         }
     }
     if args.json {
-        println!("{}", serde_json::Value::Object(report));
+        println!("{}", serde_json::Value::Object(report.clone()));
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -321,12 +374,12 @@ pub fn run(args: &StoreArgs) -> anyhow::Result<ExitCode> {
 /// vectors of the real lengths) and small summaries (the load does not read
 /// them; re-encoding cost depends on S and k', set to the defaults).
 fn synthesize(
-    path: &std::path::Path,
+    store: &dyn Store,
+    import: &dyn Fn(&[BenchShape]) -> anyhow::Result<()>,
     n: usize,
     words: usize,
     config: &Config,
 ) -> anyhow::Result<()> {
-    let store = SledStore::open(path, config.store.clone())?;
     let sig = config.pipeline.signature.clone();
     let d = sig.dim();
     let mut rng = SplitMix64::new(7);
@@ -421,11 +474,10 @@ fn synthesize(
         };
         batch.push((record, summary, Some((v, encoding))));
         if batch.len() == 1000 {
-            store.bench_import(&batch)?;
+            import(&batch)?;
             batch.clear();
         }
     }
-    store.bench_import(&batch)?;
-    store.flush()?;
+    import(&batch)?;
     Ok(())
 }

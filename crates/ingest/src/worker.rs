@@ -77,6 +77,11 @@ impl Default for WorkerConfig {
     }
 }
 
+thread_local! {
+    /// Milliseconds the current task's lease took (shared store), for its log line.
+    static LEASE_MS: std::cell::Cell<f64> = const { std::cell::Cell::new(0.0) };
+}
+
 /// Called with every task the worker finishes.
 pub type Listener = Arc<dyn Fn(&Task) + Send + Sync>;
 
@@ -386,7 +391,10 @@ impl Inner {
                 let _q = self.lock_queue();
                 self.busy.fetch_add(1, Ordering::SeqCst);
                 drop(_q);
-                store.lease_task(self.lease(), self.config.max_attempts.max(1))
+                let t = Instant::now();
+                let leased = store.lease_task(self.lease(), self.config.max_attempts.max(1));
+                LEASE_MS.with(|c| c.set(t.elapsed().as_secs_f64() * 1e3));
+                leased
             };
             let task = match leased {
                 Ok(l) => {
@@ -497,11 +505,15 @@ impl Inner {
     fn execute(&self, mut task: Task) -> Result<Option<Task>, LibraryError> {
         let store = self.library.store().clone();
         let start = Instant::now();
+        let fetch_ms = std::cell::Cell::new(0.0);
         match task.kind.clone() {
             TaskKind::Ingest(ingest) => {
                 let result =
                     std::panic::catch_unwind(AssertUnwindSafe(|| -> Result<_, LibraryError> {
-                        let bytes = store.upload(&ingest.upload)?.ok_or_else(|| {
+                        let t = Instant::now();
+                        let bytes = store.upload(&ingest.upload);
+                        fetch_ms.set(t.elapsed().as_secs_f64() * 1e3);
+                        let bytes = bytes?.ok_or_else(|| {
                             heatseek_store::StoreError::NotFound(format!(
                                 "upload {}",
                                 ingest.upload
@@ -581,6 +593,8 @@ impl Inner {
                                 duplicate_of = task.duplicate_of,
                                 stages = %stage_line(&task.stages),
                                 commit_ms = format!("{commit_ms:.1}"),
+                                fetch_ms = format!("{:.1}", fetch_ms.get()),
+                                lease_ms = format!("{:.1}", if self.shared { LEASE_MS.with(|c| c.get()) } else { 0.0 }),
                                 total_ms = format!("{:.1}", start.elapsed().as_secs_f64() * 1e3),
                                 "ingested"
                             ),

@@ -27,6 +27,7 @@ pub fn open(
         WorkerConfig {
             threads: 2,
             auto_train_after: 0,
+            ..WorkerConfig::default()
         },
         None,
     )
