@@ -46,19 +46,32 @@ impl StoreArgs {
 
 /// Opens the store and loads the library from it.
 pub fn open_library(config: &Config) -> anyhow::Result<Arc<Library>> {
-    let store = heatseek_store::open_store(&config.data, &config.store).with_context(|| {
+    Ok(Arc::new(Library::open_with(
+        open_configured_store(config)?,
+        config.pipeline.clone(),
+        config.vocabulary.clone(),
+        config.ranking.clone(),
+    )?))
+}
+
+/// [`open_library`] without the search indexes (`heatseek worker`).
+pub fn open_library_for_ingest(config: &Config) -> anyhow::Result<Arc<Library>> {
+    Ok(Arc::new(Library::open_for_ingest(
+        open_configured_store(config)?,
+        config.pipeline.clone(),
+        config.vocabulary.clone(),
+        config.ranking.clone(),
+    )?))
+}
+
+fn open_configured_store(config: &Config) -> anyhow::Result<Arc<dyn heatseek_store::Store>> {
+    heatseek_store::open_store(&config.data, &config.store).with_context(|| {
         if config.store.url.trim().is_empty() {
             format!("opening the store at {}", config.data.display())
         } else {
             "opening the PostgreSQL store of [store] url".to_string()
         }
-    })?;
-    Ok(Arc::new(Library::open_with(
-        store,
-        config.pipeline.clone(),
-        config.vocabulary.clone(),
-        config.ranking.clone(),
-    )?))
+    })
 }
 
 #[derive(clap::Args)]

@@ -5,6 +5,8 @@
 //! SIGTERM or SIGINT: it takes no new task, finishes the ones it holds
 //! (renewing their leases meanwhile), and exits 0. A second signal exits at
 //! once; the tasks it held then go to another worker when their leases lapse.
+//! It holds no search index (`Library::open_for_ingest`): under a kilobyte
+//! a shape instead of 6.6 KB.
 
 use std::process::ExitCode;
 use std::sync::Arc;
@@ -12,7 +14,7 @@ use std::time::{Duration, Instant};
 
 use heatseek_ingest::{MemoryBudget, Worker};
 
-use crate::ingest::{open_library, StoreArgs};
+use crate::ingest::{open_library_for_ingest, StoreArgs};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -28,7 +30,9 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     if config.worker.threads == 0 {
         anyhow::bail!("worker.threads is 0: a worker with no threads would never ingest");
     }
-    let library = open_library(&config)?;
+    // The query nodes hold the search indexes; a worker needs the
+    // vocabulary and the shapes' digests only.
+    let library = open_library_for_ingest(&config)?;
     let shared = library.store().shared();
     if !shared {
         tracing::warn!(

@@ -235,6 +235,8 @@ pub struct Library {
     cursor: std::sync::atomic::AtomicU64,
     /// Held while applying the feed (one follower at a time).
     follow: Mutex<()>,
+    /// Whether the search indexes are kept ([`Library::open_for_ingest`]).
+    indexes: bool,
 }
 
 impl Library {
@@ -256,6 +258,36 @@ impl Library {
         params: PipelineParams,
         vocabulary_params: VocabularyParams,
         ranking: RankingParams,
+    ) -> Result<Library, LibraryError> {
+        Self::open_inner(store, params, vocabulary_params, ranking, true)
+    }
+
+    /// A library that ingests and retrains but does not search: it keeps
+    /// the vocabulary, the shapes' ids and digests (what commits and
+    /// duplicate checks need), not the BoF, SS-BoF and Shape DNA indexes
+    /// (6.6 KB a shape). For `heatseek worker` on a shared store, where the
+    /// query nodes hold the indexes.
+    pub fn open_for_ingest(
+        store: Arc<dyn Store>,
+        params: PipelineParams,
+        vocabulary_params: VocabularyParams,
+        ranking: RankingParams,
+    ) -> Result<Library, LibraryError> {
+        Self::open_inner(store, params, vocabulary_params, ranking, false)
+    }
+
+    /// Whether this library holds the search indexes (see
+    /// [`Library::open_for_ingest`]).
+    pub fn has_indexes(&self) -> bool {
+        self.indexes
+    }
+
+    fn open_inner(
+        store: Arc<dyn Store>,
+        params: PipelineParams,
+        vocabulary_params: VocabularyParams,
+        ranking: RankingParams,
+        indexes: bool,
     ) -> Result<Library, LibraryError> {
         let start = Instant::now();
         // A shared store: the feed position is read before the load, so that
@@ -287,11 +319,15 @@ impl Library {
             vocabulary: vocabulary.clone(),
             bof: None,
             ssbof: None,
-            dna: Index::with_capacity(Metric::L2, params.shape_dna, count)?,
+            dna: Index::with_capacity(
+                Metric::L2,
+                params.shape_dna,
+                if indexes { count } else { 0 },
+            )?,
             shapes: HashMap::with_capacity(count),
             collections: HashMap::new(),
         };
-        if let Some(v) = &vocabulary {
+        if let (Some(v), true) = (&vocabulary, indexes) {
             let (bof, ssbof) = encoding_indexes(v.vocabulary.words(), count)?;
             snap.bof = Some(bof);
             snap.ssbof = Some(ssbof);
@@ -313,7 +349,9 @@ impl Library {
         })?;
         for (id, name, collection, dna, digest) in records {
             let tag = snap.tag_for(collection.as_deref());
-            snap.dna.insert_tagged(id, tag, &dna)?;
+            if indexes {
+                snap.dna.insert_tagged(id, tag, &dna)?;
+            }
             snap.shapes.insert(
                 id,
                 Entry {
@@ -323,7 +361,7 @@ impl Library {
                 },
             );
         }
-        if let Some(v) = &vocabulary {
+        if let (Some(v), true) = (&vocabulary, indexes) {
             let mut encoded = Vec::with_capacity(count);
             store.scan_encodings(v.version, &mut |id, e| {
                 encoded.push((id, e));
@@ -396,6 +434,7 @@ impl Library {
             load_ms: start.elapsed().as_secs_f64() * 1e3,
             cursor: std::sync::atomic::AtomicU64::new(cursor),
             follow: Mutex::new(()),
+            indexes,
         })
     }
 
@@ -479,7 +518,9 @@ impl Library {
         }
         let mut s = self.write();
         let tag = s.tag_for(record.collection.as_deref());
-        s.dna.insert_tagged(record.id, tag, &record.shape_dna)?;
+        if self.indexes {
+            s.dna.insert_tagged(record.id, tag, &record.shape_dna)?;
+        }
         if let Some(e) = encoding {
             s.insert_encoding(record.id, tag, e, self.ranking.bag_normalization)?;
         }
@@ -538,6 +579,11 @@ impl Library {
                 store: signature_name(&record.vocabulary.signature),
                 config: signature_name(&self.params.signature),
             });
+        }
+        if !self.indexes {
+            let _w = self.lock_writer();
+            self.write().vocabulary = Some(record);
+            return Ok(());
         }
         let started = Instant::now();
         let (mut bof, mut ssbof) = encoding_indexes(record.vocabulary.words(), self.len())?;
@@ -1130,14 +1176,22 @@ impl Library {
 
         // 2. Re-encode every stored shape from its summary.
         let words = record.vocabulary.words();
-        let (mut bof, mut ssbof) = encoding_indexes(words, self.store.shape_count()?)?;
+        let capacity = if self.indexes {
+            self.store.shape_count()?
+        } else {
+            0
+        };
+        let (mut bof, mut ssbof) = encoding_indexes(words, capacity)?;
+        // Without indexes (an ingest-only library) only the ids are kept.
+        let mut encoded_ids: HashSet<ShapeId> = HashSet::new();
         // Chunks of summaries are re-encoded in parallel (rayon) while the
         // scan reads the next ones; each chunk's encodings are written
         // before the next is read, so memory stays bounded.
         let mut chunk: Vec<(ShapeId, heatseek_store::ShapeSummary)> = Vec::with_capacity(512);
         let flush_chunk = |chunk: &mut Vec<(ShapeId, heatseek_store::ShapeSummary)>,
                            bof: &mut Index,
-                           ssbof: &mut Index|
+                           ssbof: &mut Index,
+                           ids: &mut HashSet<ShapeId>|
          -> Result<(), LibraryError> {
             use rayon::prelude::*;
             let encoded: Vec<(ShapeId, Encoding)> = chunk
@@ -1145,8 +1199,11 @@ impl Library {
                 .map(|(id, s)| Ok((*id, reencode(s, &record.vocabulary, record.ssbof_time)?)))
                 .collect::<Result<_, PipelineError>>()?;
             for (id, e) in &encoded {
-                bof.insert(*id, &self.ranked(&e.bof))?;
-                ssbof.insert(*id, &self.ranked(&e.ssbof))?;
+                ids.insert(*id);
+                if self.indexes {
+                    bof.insert(*id, &self.ranked(&e.bof))?;
+                    ssbof.insert(*id, &self.ranked(&e.ssbof))?;
+                }
             }
             self.store.put_encodings(version, &encoded)?;
             chunk.clear();
@@ -1157,7 +1214,8 @@ impl Library {
             .scan_summaries(&mut |id, summary| {
                 chunk.push((id, summary));
                 if chunk.len() == 512 {
-                    if let Err(e) = flush_chunk(&mut chunk, &mut bof, &mut ssbof) {
+                    if let Err(e) = flush_chunk(&mut chunk, &mut bof, &mut ssbof, &mut encoded_ids)
+                    {
                         failure = Some(e);
                         return Err(heatseek_store::StoreError::Encode(
                             "re-encoding failed".into(),
@@ -1170,7 +1228,7 @@ impl Library {
                 Some(f) => f,
                 None => e.into(),
             })?;
-        flush_chunk(&mut chunk, &mut bof, &mut ssbof)?;
+        flush_chunk(&mut chunk, &mut bof, &mut ssbof, &mut encoded_ids)?;
         hook("encoded");
 
         // 3. Catch up with writes made meanwhile and switch.
@@ -1184,7 +1242,7 @@ impl Library {
         };
         let mut late = Vec::new();
         for &id in &present {
-            if !bof.contains(id) {
+            if !encoded_ids.contains(&id) {
                 if let Some(summary) = self.store.summary(id)? {
                     late.push((
                         id,
@@ -1194,9 +1252,11 @@ impl Library {
             }
         }
         self.store.put_encodings(version, &late)?;
-        for (id, e) in &late {
-            bof.insert(*id, &self.ranked(&e.bof))?;
-            ssbof.insert(*id, &self.ranked(&e.ssbof))?;
+        if self.indexes {
+            for (id, e) in &late {
+                bof.insert(*id, &self.ranked(&e.bof))?;
+                ssbof.insert(*id, &self.ranked(&e.ssbof))?;
+            }
         }
         let gone: Vec<ShapeId> = bof
             .ids()
@@ -1236,8 +1296,10 @@ impl Library {
         {
             let mut s = self.write();
             s.vocabulary = Some(record.clone());
-            s.bof = Some(bof);
-            s.ssbof = Some(ssbof);
+            if self.indexes {
+                s.bof = Some(bof);
+                s.ssbof = Some(ssbof);
+            }
         }
         hook("switched");
         // Old versions' encodings are no longer read.
