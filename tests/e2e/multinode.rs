@@ -261,6 +261,61 @@ fn two_query_nodes_and_two_workers_share_one_postgresql_library() {
         assert_eq!(a["matches"], b["matches"], "the same ranking on both nodes");
     }
 
+    // A second retrain through q1 while q2 answers searches: every answer
+    // is wholly the old version's or wholly the new one's.
+    let probe = shapes[2];
+    let old = similar(&q2, probe);
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let searcher = {
+        let (url, stop) = (
+            q2.url(&format!("/shapes/{probe}/similar?k=10")),
+            stop.clone(),
+        );
+        std::thread::spawn(move || {
+            let mut seen = Vec::new();
+            while !stop.load(std::sync::atomic::Ordering::SeqCst) {
+                seen.push(get(&url).json());
+            }
+            seen
+        })
+    };
+    let a = call(
+        "POST",
+        &q1.url("/vocabulary/retrain?wait=true"),
+        Some((b"{\"words\": 20}", "application/json")),
+        &[],
+    );
+    assert_eq!(a.status, 200, "{}", String::from_utf8_lossy(&a.bytes));
+    let v2 = a.json()["task"]["vocabulary"].as_u64().unwrap();
+    within(Duration::from_secs(2), "second switch seen on q2", || {
+        get(&q2.url("/vocabulary")).json()["current"]["version"] == v2
+    });
+    std::thread::sleep(Duration::from_millis(100));
+    stop.store(true, std::sync::atomic::Ordering::SeqCst);
+    let seen = searcher.join().unwrap();
+    let after = similar(&q2, probe);
+    assert_eq!(after["vocabulary"], v2);
+    assert_ne!(
+        old["matches"], after["matches"],
+        "20 words give other distances"
+    );
+    let (mut at_old, mut at_new) = (0, 0);
+    for r in &seen {
+        if r["vocabulary"] == version {
+            assert_eq!(r["matches"], old["matches"]);
+            at_old += 1;
+        } else {
+            assert_eq!(r["vocabulary"], v2);
+            assert_eq!(r["matches"], after["matches"]);
+            at_new += 1;
+        }
+    }
+    eprintln!("searches during the switch: {at_old} under v{version}, {at_new} under v{v2}");
+    assert!(
+        at_old > 0 && at_new > 0,
+        "searches on both sides of the switch"
+    );
+
     // A delete through q1 is gone from q2 within 2 s.
     let victim = shapes[5];
     let a = call("DELETE", &q1.url(&format!("/shapes/{victim}")), None, &[]);
