@@ -25,6 +25,11 @@
 //!   lacks an encoding of the new version ([`StoreError::MissingEncodings`]);
 //! - every shape write, delete and switch appends to the change feed
 //!   ([`Store::changes`]) in commit order.
+//!
+//! TLS: with `sslmode=require` in the URL, connections are encrypted
+//! (rustls) and the server's certificate is verified against `[store]
+//! ca_file` or the system's roots; `disable` and `prefer` (the default)
+//! connect in the clear.
 
 use std::collections::HashMap;
 use std::panic::AssertUnwindSafe;
@@ -32,7 +37,9 @@ use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
+use postgres::config::SslMode;
 use postgres::{Client, NoTls, Transaction};
+use tokio_postgres_rustls::MakeRustlsConnect;
 
 use crate::codec::{decode, encode};
 use crate::record::{content_hash, now_ms};
@@ -80,6 +87,7 @@ type Job = Box<dyn FnOnce(&mut Connection) + Send>;
 
 struct Connection {
     url: String,
+    tls: Option<MakeRustlsConnect>,
     client: Option<Client>,
 }
 
@@ -88,8 +96,16 @@ impl Connection {
     fn client(&mut self) -> Result<&mut Client> {
         if self.client.as_ref().is_none_or(Client::is_closed) {
             self.client = None;
-            let client = Client::connect(&self.url, NoTls).map_err(|e| {
-                StoreError::Engine(format!("cannot connect to {}: {e}", redact(&self.url)))
+            let connected = match &self.tls {
+                Some(tls) => Client::connect(&self.url, tls.clone()),
+                None => Client::connect(&self.url, NoTls),
+            };
+            let client = connected.map_err(|e| {
+                StoreError::Engine(format!(
+                    "cannot connect to {}: {}",
+                    redact(&self.url),
+                    error_chain(&e)
+                ))
             })?;
             self.client = Some(client);
         }
@@ -103,8 +119,73 @@ struct Pool {
     threads: Mutex<Vec<std::thread::JoinHandle<()>>>,
 }
 
+/// An error with its causes (a TLS failure is the source of the source).
+fn error_chain(e: &dyn std::error::Error) -> String {
+    let mut s = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        s.push_str(&format!(": {c}"));
+        cause = c.source();
+    }
+    s
+}
+
+/// The TLS connector `url` asks for: rustls for `sslmode=require`, with the
+/// roots of `ca_file` (PEM) or the system's; none otherwise.
+fn tls_for(url: &str, ca_file: &str) -> Result<Option<MakeRustlsConnect>> {
+    let config: postgres::Config = url.parse().map_err(|e| {
+        StoreError::Engine(format!(
+            "[store] url `{}` is not a PostgreSQL URL: {e}",
+            redact(url)
+        ))
+    })?;
+    if !matches!(config.get_ssl_mode(), SslMode::Require) {
+        return Ok(None);
+    }
+    let mut roots = rustls::RootCertStore::empty();
+    if ca_file.trim().is_empty() {
+        let found = rustls_native_certs::load_native_certs();
+        for cert in found.certs {
+            let _ = roots.add(cert);
+        }
+        if roots.is_empty() {
+            return Err(StoreError::Engine(
+                "sslmode=require, but the system has no root certificates and [store] ca_file \
+                 is empty: name the PEM file of the server's certificate authority"
+                    .into(),
+            ));
+        }
+    } else {
+        use rustls::pki_types::pem::PemObject;
+        let certs = rustls::pki_types::CertificateDer::pem_file_iter(ca_file.trim())
+            .map_err(|e| StoreError::Engine(format!("[store] ca_file {ca_file}: {e}")))?;
+        for cert in certs {
+            let cert =
+                cert.map_err(|e| StoreError::Engine(format!("[store] ca_file {ca_file}: {e}")))?;
+            roots
+                .add(cert)
+                .map_err(|e| StoreError::Engine(format!("[store] ca_file {ca_file}: {e}")))?;
+        }
+        if roots.is_empty() {
+            return Err(StoreError::Engine(format!(
+                "[store] ca_file {ca_file} holds no certificate"
+            )));
+        }
+    }
+    // ring: no system library or C build system needed. rustls marks it
+    // deprecated for lacking post-quantum key exchange (aws-lc-rs has it).
+    #[allow(deprecated)]
+    let provider = rustls::crypto::ring::default_provider();
+    let config = rustls::ClientConfig::builder_with_provider(Arc::new(provider))
+        .with_safe_default_protocol_versions()
+        .map_err(|e| StoreError::Engine(format!("TLS: {e}")))?
+        .with_root_certificates(roots)
+        .with_no_client_auth();
+    Ok(Some(MakeRustlsConnect::new(config)))
+}
+
 impl Pool {
-    fn start(url: &str, size: usize) -> Pool {
+    fn start(url: &str, tls: Option<MakeRustlsConnect>, size: usize) -> Pool {
         let (tx, rx) = mpsc::channel::<Job>();
         let rx = Arc::new(Mutex::new(rx));
         let threads = (0..size.max(1))
@@ -112,6 +193,7 @@ impl Pool {
                 let rx = rx.clone();
                 let mut conn = Connection {
                     url: url.to_string(),
+                    tls: tls.clone(),
                     client: None,
                 };
                 std::thread::Builder::new()
@@ -249,7 +331,8 @@ impl PgStore {
     /// lacks (in one transaction, under an advisory lock, so that nodes
     /// starting together migrate once) and refuses a newer schema.
     pub fn open(url: &str, options: StoreOptions) -> Result<PgStore> {
-        let pool = Pool::start(url, options.pool);
+        let tls = tls_for(url, &options.ca_file)?;
+        let pool = Pool::start(url, tls, options.pool);
         let location = redact(url);
         pool.run(move |c| {
             let mut tx = c.transaction()?;
@@ -299,6 +382,18 @@ impl PgStore {
 
     pub fn options(&self) -> &StoreOptions {
         &self.options
+    }
+
+    /// Whether this process's connections are encrypted (the server's view).
+    #[doc(hidden)]
+    pub fn connection_uses_tls(&self) -> Result<bool> {
+        self.pool.run(|c| {
+            Ok(c.query_one(
+                "SELECT coalesce((SELECT ssl FROM pg_stat_ssl WHERE pid = pg_backend_pid()), false)",
+                &[],
+            )?
+            .get(0))
+        })
     }
 
     /// The schema version in the database.

@@ -47,6 +47,10 @@ pub struct StoreOptions {
     pub url: String,
     /// Connections to PostgreSQL this process opens.
     pub pool: usize,
+    /// With `sslmode=require` in `url`: a PEM file of the certificate
+    /// authorities the server's certificate is checked against (empty: the
+    /// system's roots).
+    pub ca_file: String,
 }
 
 impl Default for StoreOptions {
@@ -57,6 +61,7 @@ impl Default for StoreOptions {
             cache_bytes: 256 << 20,
             url: String::new(),
             pool: 4,
+            ca_file: String::new(),
         }
     }
 }

@@ -10,6 +10,10 @@
 //! thread ends, so no cluster outlives its tests. [`database`] creates a
 //! fresh database in it for each test.
 //!
+//! The server also accepts TLS, with a certificate for 127.0.0.1 signed by
+//! a throw-away authority ([`Cluster::ca_file`], made with the `openssl`
+//! command); clients that do not ask for TLS connect in the clear.
+//!
 //! A missing PostgreSQL is an error with a clear message, never a skip.
 
 use std::net::TcpListener;
@@ -26,6 +30,9 @@ pub struct Cluster {
     pub port: u16,
     pub dir: PathBuf,
     pub user: String,
+    /// The PEM certificate of the authority that signed the server's
+    /// certificate; `Err` says why the cluster has no TLS.
+    pub ca_file: Result<PathBuf, String>,
 }
 
 impl Cluster {
@@ -163,9 +170,11 @@ fn start() -> Result<Cluster, String> {
             String::from_utf8_lossy(&out.stderr)
         ));
     }
+    let tls = make_certificates(&dir, user);
     let port = free_port()?;
     let (tx, rx) = mpsc::channel::<Result<(), String>>();
     let (postgres, log) = (bin.join("postgres"), dir.join("server.log"));
+    let ca_file = tls.as_ref().map(|t| t.2.clone()).map_err(|e| e.clone());
     let data2 = data.clone();
     // The thread that starts the server never ends, so the parent-death
     // signal (which follows the thread, not the process) fires only when
@@ -181,6 +190,13 @@ fn start() -> Result<Cluster, String> {
                 }
             };
             let mut cmd = Command::new(postgres);
+            if let Ok((cert, key, _)) = &tls {
+                cmd.args(["-c", "ssl=on"])
+                    .arg("-c")
+                    .arg(format!("ssl_cert_file={}", cert.display()))
+                    .arg("-c")
+                    .arg(format!("ssl_key_file={}", key.display()));
+            }
             as_user(&mut cmd, user)
                 .arg("-D")
                 .arg(&data2)
@@ -220,9 +236,94 @@ fn start() -> Result<Cluster, String> {
         port,
         dir: dir.clone(),
         user: "heatseek".into(),
+        ca_file,
     };
     wait_ready(&cluster, &dir.join("server.log"))?;
     Ok(cluster)
+}
+
+/// A certificate authority and a server certificate for 127.0.0.1 signed
+/// by it (the server's key readable by the server only): (cert, key, ca).
+fn make_certificates(
+    dir: &Path,
+    user: Option<(u32, u32)>,
+) -> Result<(PathBuf, PathBuf, PathBuf), String> {
+    let tls = dir.join("tls");
+    std::fs::create_dir_all(&tls).map_err(|e| format!("{}: {e}", tls.display()))?;
+    let run = |args: &[&str]| -> Result<(), String> {
+        let out = Command::new("openssl")
+            .args(args)
+            .current_dir(&tls)
+            .output()
+            .map_err(|e| format!("the TLS test needs the `openssl` command: {e}"))?;
+        if out.status.success() {
+            Ok(())
+        } else {
+            Err(format!(
+                "openssl {}: {}",
+                args.join(" "),
+                String::from_utf8_lossy(&out.stderr)
+            ))
+        }
+    };
+    std::fs::write(tls.join("san.ext"), "subjectAltName=IP:127.0.0.1\n")
+        .map_err(|e| e.to_string())?;
+    run(&[
+        "req",
+        "-x509",
+        "-newkey",
+        "rsa:2048",
+        "-nodes",
+        "-keyout",
+        "ca.key",
+        "-out",
+        "ca.crt",
+        "-days",
+        "2",
+        "-subj",
+        "/CN=heatseek test CA",
+    ])?;
+    run(&[
+        "req",
+        "-newkey",
+        "rsa:2048",
+        "-nodes",
+        "-keyout",
+        "server.key",
+        "-out",
+        "server.csr",
+        "-subj",
+        "/CN=127.0.0.1",
+    ])?;
+    run(&[
+        "x509",
+        "-req",
+        "-in",
+        "server.csr",
+        "-CA",
+        "ca.crt",
+        "-CAkey",
+        "ca.key",
+        "-CAcreateserial",
+        "-out",
+        "server.crt",
+        "-days",
+        "2",
+        "-extfile",
+        "san.ext",
+    ])?;
+    let key = tls.join("server.key");
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o600))
+        .map_err(|e| e.to_string())?;
+    if let Some((uid, gid)) = user {
+        for f in ["server.key", "server.crt"] {
+            std::os::unix::fs::chown(tls.join(f), Some(uid), Some(gid))
+                .map_err(|e| format!("chown {f}: {e}"))?;
+        }
+        std::os::unix::fs::chown(&tls, Some(uid), Some(gid)).map_err(|e| e.to_string())?;
+    }
+    Ok((tls.join("server.crt"), key, tls.join("ca.crt")))
 }
 
 /// Folders of clusters whose test process is gone (about 40 MB each).

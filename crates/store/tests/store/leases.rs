@@ -258,3 +258,36 @@ fn a_database_of_a_newer_schema_is_refused_and_left_untouched() {
         .contains("newer than this heatseek supports"));
     assert_eq!(sql("SELECT version FROM heatseek_schema".into()), newer);
 }
+
+#[test]
+fn sslmode_require_encrypts_and_verifies_the_server() {
+    let cluster = heatseek_store::testpg::cluster();
+    let ca = cluster.ca_file.clone().unwrap_or_else(|e| panic!("{e}"));
+    let db = heatseek_store::testpg::database();
+    let plain = PgStore::open(&db, StoreOptions::default()).unwrap();
+    assert!(
+        !plain.connection_uses_tls().unwrap(),
+        "prefer: in the clear"
+    );
+    let tls = PgStore::open(
+        &format!("{db}?sslmode=require"),
+        StoreOptions {
+            ca_file: ca.display().to_string(),
+            ..StoreOptions::default()
+        },
+    )
+    .unwrap();
+    assert!(tls.connection_uses_tls().unwrap());
+    // It is a working store over TLS.
+    let a = super::ingest(&tls, "a", b"over tls", None);
+    assert!(plain.shape(a).unwrap().is_some());
+    // A certificate no trusted authority signed is refused.
+    let err = PgStore::open(&format!("{db}?sslmode=require"), StoreOptions::default())
+        .err()
+        .expect("refused");
+    let message = err.to_string();
+    assert!(
+        message.contains("certificate") || message.contains("UnknownIssuer"),
+        "{message}"
+    );
+}
