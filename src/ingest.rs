@@ -497,9 +497,40 @@ fn retrain_as_task(
     let queued = store.enqueue_retrain(request.clone())?;
     // On a shared store the task is leased (renewed below while it runs), so
     // that if this process dies a worker runs it again.
-    let mut task = store.claim_task(queued.id, lease)?.ok_or_else(|| {
-        anyhow::anyhow!("retrain task {} was taken by another process", queued.id)
-    })?;
+    // While another retrain runs (one at a time) the claim waits; a worker
+    // may then take this task, and its result is reported.
+    let mut waiting = false;
+    let mut task = loop {
+        if let Some(t) = store.claim_task(queued.id, lease)? {
+            break t;
+        }
+        match store.task(queued.id)? {
+            None => anyhow::bail!("retrain task {} vanished", queued.id),
+            Some(t) if t.status == TaskStatus::Succeeded => {
+                library.catch_up()?;
+                let v = t.vocabulary.unwrap_or(0);
+                emit(
+                    json,
+                    json!({"event": "trained", "task": t.id, "vocabulary": v, "by": "another process"}),
+                );
+                return Ok(v);
+            }
+            Some(t) if t.status == TaskStatus::Failed => anyhow::bail!(
+                "retrain task {} failed in another process: {}",
+                t.id,
+                t.error.map(|e| e.message).unwrap_or_default()
+            ),
+            Some(_) => {}
+        }
+        if !waiting {
+            waiting = true;
+            tracing::warn!(
+                task = queued.id,
+                "another retrain is running (one at a time): waiting for it"
+            );
+        }
+        std::thread::sleep(Duration::from_millis(500));
+    };
     let renewing = Arc::new(std::sync::atomic::AtomicBool::new(store.shared()));
     let renewer = {
         let (store, renewing) = (store.clone(), renewing.clone());

@@ -489,6 +489,8 @@ impl Library {
             return Ok(());
         }
         let encoding = match self.vocabulary() {
+            // an ingest-only library keeps no bags
+            Some(_) if !self.indexes => None,
             None => None,
             Some(v) => match self.store.encoding(v.version, id)? {
                 Some(e) => Some(e),

@@ -651,17 +651,15 @@ impl Inner {
         if self.retrain_pending.swap(true, Ordering::SeqCst) {
             return Ok(());
         }
-        // Another process may have asked already (two processes can still
-        // both ask at once: the second retrain then makes a second version).
-        if self.shared
-            && store
-                .unfinished_tasks()?
-                .iter()
-                .any(|t| matches!(t.kind, TaskKind::Retrain(_)))
-        {
-            return Ok(());
-        }
-        let task = store.enqueue_retrain(RetrainTask::default())?;
+        // On a shared store another process may have asked already.
+        let task = if self.shared {
+            match store.enqueue_retrain_unless_pending(RetrainTask::default())? {
+                Some(t) => t,
+                None => return Ok(()),
+            }
+        } else {
+            store.enqueue_retrain(RetrainTask::default())?
+        };
         tracing::info!(
             task = task.id,
             shapes = self.library.len(),

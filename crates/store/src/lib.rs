@@ -186,6 +186,19 @@ pub trait Store: Send + Sync {
     fn enqueue_ingest(&self, uploads: Vec<NewUpload>) -> Result<Vec<Task>>;
     /// Enqueues a vocabulary retraining; acknowledging.
     fn enqueue_retrain(&self, retrain: RetrainTask) -> Result<Task>;
+    /// Enqueues a retraining unless one is enqueued or processing already
+    /// (atomically on a shared store, where several workers may ask at
+    /// once); `None` when one was pending. Acknowledging.
+    fn enqueue_retrain_unless_pending(&self, retrain: RetrainTask) -> Result<Option<Task>> {
+        if self
+            .unfinished_tasks()?
+            .iter()
+            .any(|t| matches!(t.kind, TaskKind::Retrain(_)))
+        {
+            return Ok(None);
+        }
+        self.enqueue_retrain(retrain).map(Some)
+    }
     fn task(&self, id: TaskId) -> Result<Option<Task>>;
     /// Newest first, ids at most `from`, optionally of one status.
     fn tasks(

@@ -581,6 +581,44 @@ impl Store for PgStore {
         })
     }
 
+    fn enqueue_retrain_unless_pending(&self, retrain: RetrainTask) -> Result<Option<Task>> {
+        self.pool.run(move |c| {
+            let mut tx = c.transaction()?;
+            // Serializes the check and the insert across processes.
+            tx.execute("SELECT pg_advisory_xact_lock($1)", &[&LOCK_RETRAIN])?;
+            if tx
+                .query_opt(
+                    "SELECT 1 FROM tasks WHERE kind = 'retrain' \
+                     AND status IN ('enqueued', 'processing') LIMIT 1",
+                    &[],
+                )?
+                .is_some()
+            {
+                return Ok(None);
+            }
+            let task_id: i64 = tx.query_one("SELECT nextval('task_ids')", &[])?.get(0);
+            let task = Task {
+                id: task_id as u64,
+                kind: TaskKind::Retrain(retrain),
+                status: TaskStatus::Enqueued,
+                error: None,
+                enqueued_ms: now_ms(),
+                started_ms: None,
+                finished_ms: None,
+                stages: Vec::new(),
+                attempts: 0,
+                vocabulary: None,
+                duplicate_of: None,
+            };
+            tx.execute(
+                "INSERT INTO tasks (id, kind, status, value) VALUES ($1, 'retrain', 'enqueued', $2)",
+                &[&task_id, &task_value(&task)?],
+            )?;
+            tx.commit()?;
+            Ok(Some(task))
+        })
+    }
+
     fn task(&self, task: TaskId) -> Result<Option<Task>> {
         self.pool.run(move |c| {
             c.query_opt("SELECT value FROM tasks WHERE id = $1", &[&id(task)])?
@@ -895,6 +933,18 @@ impl Store for PgStore {
                 return Ok(None);
             };
             let mut t = decode_task(row.get(0))?;
+            if matches!(t.kind, TaskKind::Retrain(_)) {
+                // One retrain at a time, as for leases.
+                tx.execute("SELECT pg_advisory_xact_lock($1)", &[&LOCK_RETRAIN])?;
+                let running = tx.query_opt(
+                    "SELECT 1 FROM tasks WHERE kind = 'retrain' AND status = 'processing' \
+                     AND lease_until >= now() AND id <> $1 LIMIT 1",
+                    &[&id(task)],
+                )?;
+                if running.is_some() {
+                    return Ok(None);
+                }
+            }
             t.status = TaskStatus::Processing;
             t.attempts += 1;
             t.started_ms = Some(now_ms());

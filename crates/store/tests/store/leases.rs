@@ -151,13 +151,29 @@ fn one_retrain_runs_at_a_time_across_processes() {
         .unwrap()
         .remove(0);
     assert_eq!(p1.lease_task(LONG, 5).unwrap().task.unwrap().id, r1.id);
-    // r2 is older than the ingest, but waits while r1 runs.
+    // r2 is older than the ingest, but waits while r1 runs, whether it is
+    // leased or claimed by id (`heatseek retrain`).
     assert_eq!(p2.lease_task(LONG, 5).unwrap().task.unwrap().id, ingest.id);
     assert!(p2.lease_task(LONG, 5).unwrap().task.is_none());
+    assert!(p2.claim_task(r2.id, LONG).unwrap().is_none());
+    // A first retrain asked for by two workers at once is enqueued once.
+    assert!(p2
+        .enqueue_retrain_unless_pending(RetrainTask::default())
+        .unwrap()
+        .is_none());
     let mut done = p1.task(r1.id).unwrap().unwrap();
     done.status = TaskStatus::Succeeded;
     p1.put_task(&done).unwrap();
-    assert_eq!(p2.lease_task(LONG, 5).unwrap().task.unwrap().id, r2.id);
+    let r2 = p2.claim_task(r2.id, LONG).unwrap().expect("r1 finished");
+    assert_eq!((r2.status, r2.attempts), (TaskStatus::Processing, 1));
+    let mut done = r2;
+    done.status = TaskStatus::Succeeded;
+    p2.put_task(&done).unwrap();
+    let r3 = p1
+        .enqueue_retrain_unless_pending(RetrainTask::default())
+        .unwrap()
+        .expect("none pending");
+    assert_eq!(p2.lease_task(LONG, 5).unwrap().task.unwrap().id, r3.id);
 }
 
 #[test]
