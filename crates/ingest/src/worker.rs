@@ -346,31 +346,30 @@ impl Inner {
         }
     }
 
-    /// What a finished task tells the log and the listener.
+    /// What a finished task tells the log and the listener; the task
+    /// no longer counts as busy.
     fn report(&self, id: TaskId, outcome: std::thread::Result<Result<Option<Task>, LibraryError>>) {
-        {
-            match outcome {
-                Ok(Ok(Some(task))) => {
-                    if let Some(l) = &self.listener {
-                        l(&task);
-                    }
+        match outcome {
+            Ok(Ok(Some(task))) => {
+                if let Some(l) = &self.listener {
+                    l(&task);
                 }
-                Ok(Ok(None)) => {}
-                Ok(Err(LibraryError::Store(heatseek_store::StoreError::LeaseLost(_)))) => {
-                    tracing::warn!(
-                        task = id,
-                        "the task's lease lapsed before it finished (another worker took it): \
-                         this result is discarded"
-                    )
-                }
-                Ok(Err(e)) => tracing::error!(task = id, error = %e, "task could not be recorded"),
-                Err(_) => tracing::error!(task = id, "task panicked"),
             }
-            self.finished.fetch_add(1, Ordering::SeqCst);
-            let _q = self.lock_queue();
-            self.busy.fetch_sub(1, Ordering::SeqCst);
-            self.progress.notify_all();
+            Ok(Ok(None)) => {}
+            Ok(Err(LibraryError::Store(heatseek_store::StoreError::LeaseLost(_)))) => {
+                tracing::warn!(
+                    task = id,
+                    "the task's lease lapsed before it finished (another worker took it): \
+                     this result is discarded"
+                )
+            }
+            Ok(Err(e)) => tracing::error!(task = id, error = %e, "task could not be recorded"),
+            Err(_) => tracing::error!(task = id, "task panicked"),
         }
+        self.finished.fetch_add(1, Ordering::SeqCst);
+        let _q = self.lock_queue();
+        self.busy.fetch_sub(1, Ordering::SeqCst);
+        self.progress.notify_all();
     }
 
     fn lease(&self) -> Duration {
