@@ -1035,6 +1035,10 @@ impl Library {
         let encode = |v: &VocabularyRecord| -> Result<_, LibraryError> {
             Ok((v.version, processed.encode(&v.vocabulary, v.ssbof_time)?))
         };
+        // On a shared store, shapes other processes committed until now are
+        // taken in first, so that the duplicate check below knows them (two
+        // commits of one mesh at the same moment can still miss each other).
+        self.catch_up()?;
         let early = self.vocabulary().map(|v| encode(&v)).transpose()?;
         let (mesh, digest) = (&processed.mesh, &processed.digest);
         let (found, examined) = self.duplicate_among(mesh, digest, load, &[])?;
