@@ -69,6 +69,25 @@ impl Backend {
     }
 }
 
+/// The sled database at `path` opened directly. sled releases its file
+/// lock from a background thread shortly after the last handle is dropped,
+/// so opening right after a store was dropped retries for a few seconds.
+fn raw_sled(path: &std::path::Path) -> sled::Db {
+    let started = std::time::Instant::now();
+    loop {
+        match sled::open(path) {
+            Ok(db) => return db,
+            Err(e)
+                if e.to_string().contains("could not acquire lock")
+                    && started.elapsed() < std::time::Duration::from_secs(10) =>
+            {
+                std::thread::sleep(std::time::Duration::from_millis(25))
+            }
+            Err(e) => panic!("opening {}: {e}", path.display()),
+        }
+    }
+}
+
 /// Each listed test, once per backend.
 macro_rules! both_backends {
     ($($name:ident),* $(,)?) => {
@@ -390,7 +409,7 @@ fn a_store_of_a_newer_schema_is_refused_and_left_untouched() {
     let path = dir.path().join("db");
     drop(SledStore::open(&path, StoreOptions::default()).unwrap());
     {
-        let db = sled::open(&path).unwrap();
+        let db = raw_sled(&path);
         db.open_tree("meta")
             .unwrap()
             .insert("schema_version", &(SCHEMA_VERSION + 7).to_be_bytes())
@@ -406,7 +425,7 @@ fn a_store_of_a_newer_schema_is_refused_and_left_untouched() {
         message.contains("newer than this heatseek supports"),
         "{message}"
     );
-    let db = sled::open(&path).unwrap();
+    let db = raw_sled(&path);
     let v = db
         .open_tree("meta")
         .unwrap()
@@ -421,7 +440,7 @@ fn a_sled_database_that_is_not_a_heatseek_store_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("db");
     {
-        let db = sled::open(&path).unwrap();
+        let db = raw_sled(&path);
         db.insert("something", "else").unwrap();
         db.flush().unwrap();
     }
