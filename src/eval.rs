@@ -20,7 +20,7 @@ use std::time::Instant;
 
 use anyhow::Context as _;
 use heatseek_eval::plot::{roc_chart, use_font, Curve};
-use heatseek_eval::protocol::{evaluate, markdown_table, read_labels, Label};
+use heatseek_eval::protocol::{evaluate_with, markdown_table, read_labels, Label, Protocol};
 use heatseek_ingest::Method;
 use heatseek_store::{content_hash, RetrainTask};
 use serde_json::json;
@@ -77,6 +77,11 @@ pub struct Args {
     /// The seed of the split into halves.
     #[arg(long, default_value_t = 1)]
     split_seed: u64,
+    /// The database of a transformation's row: `paper` (the paper's Sec. 5:
+    /// every shape not under that transformation) or `library` (every other
+    /// shape, heatseek's first rounds). "All" is the same under both.
+    #[arg(long, default_value = "paper")]
+    protocol: Protocol,
     /// With --make-benchmark: transformation strengths (1 mild … 5 strong).
     #[arg(long, value_delimiter = ',', default_value = "1,3,5")]
     strengths: Vec<u32>,
@@ -193,9 +198,13 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
 
     // 3. Rankings through the library, per method.
     let mut md = format!(
-        "# Evaluation of {}{}\n\n{} labelled files ({} distinct stored shapes, {} left out), vocabulary {:?}; ingest {:.1} s\n\n",
+        "# Evaluation of {}{}\n\nProtocol: {}. {} labelled files ({} distinct stored shapes, {} left out), vocabulary {:?}; ingest {:.1} s\n\n",
         dir.display(),
         half_note,
+        match args.protocol {
+            Protocol::Paper => "the paper's (a transformation's queries against every shape not under it)",
+            Protocol::Library => "whole library (every query against every other shape)",
+        },
         kept.len(),
         ids.iter().collect::<std::collections::HashSet<_>>().len(),
         labels.len() - kept.len(),
@@ -235,7 +244,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
             })
             .collect();
         let rank_s = t.elapsed().as_secs_f64();
-        let (rows, per_query) = evaluate(&kept, &rankings);
+        let (rows, per_query) = evaluate_with(&kept, &rankings, args.protocol);
         md.push_str(&markdown_table(method_title(method), &rows));
         md.push_str(&format!(
             "\n{} shapes ranked in {:.2} s. ![ROC {m}](roc_{m}.png)\n\n",
@@ -286,6 +295,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
             "dir": dir,
             "half": args.half,
             "split_seed": args.split_seed,
+            "protocol": args.protocol,
             "shapes": kept.len(),
             "left_out": labels.len() - kept.len(),
             "vocabulary": library.vocabulary().map(|v| v.version),

@@ -3,9 +3,17 @@
 //! `labels.tsv`: file, class, transformation, instance (and optionally
 //! strength). A class with one member (a negative) is never relevant to
 //! anything; the other shapes are positives. For each transformation T the
-//! queries are the positives with transformation T and the database is every
-//! other shape; "All" queries every positive. A pair is relevant when both
-//! shapes have the same class.
+//! queries are the positives with transformation T; "All" queries every
+//! positive against every other shape. A pair is relevant when both shapes
+//! have the same class. The database of a transformation's row is
+//! [`Protocol`]'s:
+//!
+//! - [`Protocol::Paper`] (Sec. 5 of the paper, SHREC'10's robustness
+//!   protocol): every shape *not* under T, that is the other
+//!   transformations' shapes, the null shapes and the negatives. A query
+//!   never meets its own class under the same transformation at another
+//!   strength, which would be an easy match that no user's library holds.
+//! - [`Protocol::Library`] (heatseek's first rounds): every other shape.
 
 use std::collections::{BTreeMap, HashMap};
 
@@ -94,6 +102,30 @@ pub struct QueryRow {
     pub nearest_distance: f64,
 }
 
+/// Which shapes a transformation row's queries are ranked against.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Protocol {
+    /// The paper's: all shapes but those under the row's transformation.
+    #[default]
+    Paper,
+    /// Every other shape (the whole library).
+    Library,
+}
+
+impl std::str::FromStr for Protocol {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Protocol, String> {
+        match s {
+            "paper" => Ok(Protocol::Paper),
+            "library" => Ok(Protocol::Library),
+            other => Err(format!(
+                "unknown protocol `{other}` (expected paper or library)"
+            )),
+        }
+    }
+}
+
 /// The order rows are listed in (the paper's, then others alphabetically).
 fn order(t: &str) -> usize {
     [
@@ -110,12 +142,23 @@ fn order(t: &str) -> usize {
     .unwrap_or(100)
 }
 
+/// Evaluates rankings by the paper's protocol ([`evaluate_with`]).
+pub fn evaluate(labels: &[Label], rankings: &[Vec<(usize, f64)>]) -> (Vec<Row>, Vec<QueryRow>) {
+    evaluate_with(labels, rankings, Protocol::Paper)
+}
+
 /// Evaluates rankings. `rankings[q]`: the database items for query `q` as
 /// (label index, distance), nearest first, `q` itself left out; every
 /// labelled shape that is a positive must have one (others may be empty).
-/// Returns one row per transformation of the positives (not `null`), then
-/// "All", and the per-query rows.
-pub fn evaluate(labels: &[Label], rankings: &[Vec<(usize, f64)>]) -> (Vec<Row>, Vec<QueryRow>) {
+/// A transformation's row ranks its queries against `protocol`'s database
+/// (the ranking restricted to it, order kept). Returns one row per
+/// transformation of the positives (not `null`), then "All", and the
+/// per-query rows (of "All").
+pub fn evaluate_with(
+    labels: &[Label],
+    rankings: &[Vec<(usize, f64)>],
+    protocol: Protocol,
+) -> (Vec<Row>, Vec<QueryRow>) {
     let mut size: HashMap<&str, usize> = HashMap::new();
     for l in labels {
         *size.entry(&l.class).or_default() += 1;
@@ -157,9 +200,17 @@ pub fn evaluate(labels: &[Label], rankings: &[Vec<(usize, f64)>]) -> (Vec<Row>, 
         .map(|(t, queries)| {
             let (mut pos, mut neg) = (Vec::new(), Vec::new());
             let mut lists = Vec::new();
+            // The paper's database for T: no positive under T (negatives
+            // stay, whatever their label says).
+            let excluded = |j: usize| {
+                protocol == Protocol::Paper
+                    && t != "All"
+                    && positive(j)
+                    && labels[j].transformation == t
+            };
             for &q in &queries {
                 let mut rel = Vec::with_capacity(rankings[q].len());
-                for &(j, d) in &rankings[q] {
+                for &(j, d) in rankings[q].iter().filter(|&&(j, _)| !excluded(j)) {
                     let r = labels[j].class == labels[q].class;
                     if r {
                         pos.push(d);
@@ -316,6 +367,56 @@ mod tests {
         // Queries 0 and 2 find the wrong shape first: AP 1/2; 1 and 3: AP 1.
         assert!((all.map - 0.75).abs() < 1e-12);
         assert!((all.nearest_neighbour - 0.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_papers_protocol_leaves_the_rows_transformation_out_of_its_database() {
+        // cat under noise at two strengths, each the other's nearest; cat's
+        // null shape farther from them than dog's null shape is.
+        let l = labels(&[
+            ("cat", "noise"),
+            ("cat", "noise"),
+            ("cat", "null"),
+            ("dog", "noise"),
+            ("dog", "null"),
+        ]);
+        let d = |a: usize, b: usize| -> f64 {
+            match (a.min(b), a.max(b)) {
+                (0, 1) => 1.0, // the same shape at another strength: easy
+                (0, 4) | (1, 4) => 2.0,
+                (0, 2) | (1, 2) => 3.0,
+                (3, 4) => 3.0,
+                _ => 10.0,
+            }
+        };
+        let r = rank(5, d);
+        let noise = |p: Protocol| {
+            evaluate_with(&l, &r, p)
+                .0
+                .into_iter()
+                .find(|r| r.transformation == "noise")
+                .unwrap()
+        };
+        // Whole library: the cat queries find each other first, the dog its
+        // null shape: all nearest neighbours right.
+        let library = noise(Protocol::Library);
+        assert_eq!(library.queries, 3);
+        assert_eq!(library.nearest_neighbour, 1.0);
+        // The paper's: the noise shapes are out of the database, and dog's
+        // null shape is nearer than cat's to the cat queries.
+        let paper = noise(Protocol::Paper);
+        assert_eq!(paper.queries, 3);
+        assert!(
+            (paper.nearest_neighbour - 1.0 / 3.0).abs() < 1e-12,
+            "{}",
+            paper.nearest_neighbour
+        );
+        assert!(paper.eer > library.eer);
+        // "All" is the same under both.
+        let all = |p: Protocol| evaluate_with(&l, &r, p).0.pop().unwrap();
+        assert_eq!(all(Protocol::Paper), all(Protocol::Library));
+        assert_eq!("paper".parse::<Protocol>().unwrap(), Protocol::Paper);
+        assert!("shrec".parse::<Protocol>().is_err());
     }
 
     #[test]
