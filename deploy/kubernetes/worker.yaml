@@ -1,7 +1,7 @@
 # Ingest workers: `heatseek worker` takes tasks from the shared queue in
 # PostgreSQL and serves no HTTP (so no probes). On SIGTERM it finishes its
 # current task first: the grace period is long. No `replicas`: the KEDA
-# ScaledObject (worker-autoscaler.yaml) owns it; without KEDA, add one.
+# ScaledObject (worker-scaling.yaml) owns it; without KEDA, add one.
 apiVersion: apps/v1
 kind: Deployment
 metadata:

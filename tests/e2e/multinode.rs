@@ -16,7 +16,7 @@ use heatseek_mesh::shapes::{bent, capsule, ellipsoid, icosphere, torus};
 use heatseek_mesh::write;
 use serde_json::Value;
 
-use crate::common::{call, get, Server};
+use crate::common::{call, get, terminate, Server};
 
 /// A `heatseek worker` process, its log in a file.
 struct WorkerProcess {
@@ -60,27 +60,11 @@ impl WorkerProcess {
         s
     }
 
-    /// SIGTERM, and a clean exit within a minute.
+    /// SIGTERM, and a clean exit within a minute; returns the log.
     fn stop(mut self) -> String {
-        let ok = Command::new("kill")
-            .args(["-TERM", &self.pid().to_string()])
-            .status()
-            .unwrap()
-            .success();
-        assert!(ok);
-        let start = Instant::now();
-        loop {
-            if let Some(status) = self.child.try_wait().unwrap() {
-                assert!(status.success(), "clean exit, got {status}: {}", self.log());
-                break;
-            }
-            assert!(
-                start.elapsed() < Duration::from_secs(60),
-                "worker did not stop"
-            );
-            std::thread::sleep(Duration::from_millis(20));
-        }
+        let status = terminate(&mut self.child, "worker");
         let log = self.log();
+        assert!(status.success(), "clean exit, got {status}: {log}");
         std::mem::forget(self);
         log
     }

@@ -485,18 +485,10 @@ impl Inner {
     /// Runs one task to its end and records it; `None` if it is gone or
     /// already finished.
     fn run_task(&self, id: TaskId) -> Result<Option<Task>, LibraryError> {
-        let store = self.library.store().clone();
-        let Some(mut task) = store.task(id)? else {
-            return Ok(None);
-        };
-        if task.status.is_finished() {
-            return Ok(None);
+        match self.library.store().claim_task(id, self.lease())? {
+            Some(task) => self.execute(task),
+            None => Ok(None),
         }
-        task.status = TaskStatus::Processing;
-        task.started_ms = Some(now_ms());
-        task.attempts += 1;
-        store.put_task(&task)?;
-        self.execute(task)
     }
 
     /// Runs a task marked `processing` (and, on a shared store, leased) to

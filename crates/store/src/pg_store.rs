@@ -308,6 +308,17 @@ fn feed(
     Ok(())
 }
 
+/// Inserts an enqueued retrain task with a fresh id.
+fn insert_retrain(tx: &mut Transaction<'_>, retrain: RetrainTask) -> Result<Task> {
+    let task_id: i64 = tx.query_one("SELECT nextval('task_ids')", &[])?.get(0);
+    let task = Task::enqueued(task_id as u64, TaskKind::Retrain(retrain), now_ms());
+    tx.execute(
+        "INSERT INTO tasks (id, kind, status, value) VALUES ($1, 'retrain', 'enqueued', $2)",
+        &[&task_id, &task_value(&task)?],
+    )?;
+    Ok(task)
+}
+
 /// Adds `delta` to an upload's reference count; at zero the upload goes.
 fn add_ref(tx: &mut Transaction<'_>, hash: &str, delta: i64) -> Result<()> {
     let row = tx.query_opt(
@@ -521,29 +532,8 @@ impl Store for PgStore {
                 )?;
                 let ids = tx.query_one("SELECT nextval('shape_ids'), nextval('task_ids')", &[])?;
                 let (shape, task_id): (i64, i64) = (ids.get(0), ids.get(1));
-                let task = Task {
-                    id: task_id as u64,
-                    kind: TaskKind::Ingest(IngestTask {
-                        shape: shape as u64,
-                        name: u.name.clone(),
-                        file_name: u.file_name.clone(),
-                        format: u.format.clone(),
-                        upload: hash,
-                        upload_bytes: u.bytes.len() as u64,
-                        keep_upload: keep,
-                        collection: u.collection.clone(),
-                        on_duplicate: u.on_duplicate,
-                    }),
-                    status: TaskStatus::Enqueued,
-                    error: None,
-                    enqueued_ms: now,
-                    started_ms: None,
-                    finished_ms: None,
-                    stages: Vec::new(),
-                    attempts: 0,
-                    vocabulary: None,
-                    duplicate_of: None,
-                };
+                let ingest = IngestTask::of_upload(shape as u64, u, hash, keep);
+                let task = Task::enqueued(task_id as u64, TaskKind::Ingest(ingest), now);
                 tx.execute(
                     "INSERT INTO tasks (id, kind, status, value) VALUES ($1, 'ingest', 'enqueued', $2)",
                     &[&task_id, &task_value(&task)?],
@@ -558,24 +548,7 @@ impl Store for PgStore {
     fn enqueue_retrain(&self, retrain: RetrainTask) -> Result<Task> {
         self.pool.run(move |c| {
             let mut tx = c.transaction()?;
-            let task_id: i64 = tx.query_one("SELECT nextval('task_ids')", &[])?.get(0);
-            let task = Task {
-                id: task_id as u64,
-                kind: TaskKind::Retrain(retrain),
-                status: TaskStatus::Enqueued,
-                error: None,
-                enqueued_ms: now_ms(),
-                started_ms: None,
-                finished_ms: None,
-                stages: Vec::new(),
-                attempts: 0,
-                vocabulary: None,
-                duplicate_of: None,
-            };
-            tx.execute(
-                "INSERT INTO tasks (id, kind, status, value) VALUES ($1, 'retrain', 'enqueued', $2)",
-                &[&task_id, &task_value(&task)?],
-            )?;
+            let task = insert_retrain(&mut tx, retrain)?;
             tx.commit()?;
             Ok(task)
         })
@@ -596,24 +569,7 @@ impl Store for PgStore {
             {
                 return Ok(None);
             }
-            let task_id: i64 = tx.query_one("SELECT nextval('task_ids')", &[])?.get(0);
-            let task = Task {
-                id: task_id as u64,
-                kind: TaskKind::Retrain(retrain),
-                status: TaskStatus::Enqueued,
-                error: None,
-                enqueued_ms: now_ms(),
-                started_ms: None,
-                finished_ms: None,
-                stages: Vec::new(),
-                attempts: 0,
-                vocabulary: None,
-                duplicate_of: None,
-            };
-            tx.execute(
-                "INSERT INTO tasks (id, kind, status, value) VALUES ($1, 'retrain', 'enqueued', $2)",
-                &[&task_id, &task_value(&task)?],
-            )?;
+            let task = insert_retrain(&mut tx, retrain)?;
             tx.commit()?;
             Ok(Some(task))
         })

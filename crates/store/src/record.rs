@@ -233,7 +233,46 @@ pub struct Task {
     pub duplicate_of: Option<ShapeId>,
 }
 
+impl IngestTask {
+    /// The task of ingesting `upload` (content hash `hash`) as shape `shape`.
+    pub fn of_upload(
+        shape: ShapeId,
+        upload: &crate::NewUpload,
+        hash: String,
+        keep_upload: bool,
+    ) -> IngestTask {
+        IngestTask {
+            shape,
+            name: upload.name.clone(),
+            file_name: upload.file_name.clone(),
+            format: upload.format.clone(),
+            upload: hash,
+            upload_bytes: upload.bytes.len() as u64,
+            keep_upload,
+            collection: upload.collection.clone(),
+            on_duplicate: upload.on_duplicate,
+        }
+    }
+}
+
 impl Task {
+    /// A task just enqueued (nothing run yet).
+    pub fn enqueued(id: TaskId, kind: TaskKind, enqueued_ms: u64) -> Task {
+        Task {
+            id,
+            kind,
+            status: TaskStatus::Enqueued,
+            error: None,
+            enqueued_ms,
+            started_ms: None,
+            finished_ms: None,
+            stages: Vec::new(),
+            attempts: 0,
+            vocabulary: None,
+            duplicate_of: None,
+        }
+    }
+
     /// The shape an ingest task creates (none for a skipped duplicate).
     pub fn shape(&self) -> Option<ShapeId> {
         match &self.kind {

@@ -260,29 +260,13 @@ impl Store for SledStore {
                         up.insert(hash.as_bytes(), u.bytes.as_slice())?;
                     }
                     add_ref(up, refs, hash, 1)?;
-                    let task = Task {
-                        id: first_task + i as u64,
-                        kind: TaskKind::Ingest(IngestTask {
-                            shape: first_shape + i as u64,
-                            name: u.name.clone(),
-                            file_name: u.file_name.clone(),
-                            format: u.format.clone(),
-                            upload: hash.clone(),
-                            upload_bytes: u.bytes.len() as u64,
-                            keep_upload: self.options.keep_uploads,
-                            collection: u.collection.clone(),
-                            on_duplicate: u.on_duplicate,
-                        }),
-                        status: TaskStatus::Enqueued,
-                        error: None,
-                        enqueued_ms: now,
-                        started_ms: None,
-                        finished_ms: None,
-                        stages: Vec::new(),
-                        attempts: 0,
-                        vocabulary: None,
-                        duplicate_of: None,
-                    };
+                    let ingest = IngestTask::of_upload(
+                        first_shape + i as u64,
+                        u,
+                        hash.clone(),
+                        self.options.keep_uploads,
+                    );
+                    let task = Task::enqueued(first_task + i as u64, TaskKind::Ingest(ingest), now);
                     let value = match Self::task_value(&task) {
                         Ok(v) => v,
                         Err(e) => return abort(e),
@@ -301,19 +285,7 @@ impl Store for SledStore {
         let task = (&self.meta, &self.tasks)
             .transaction(|(meta, tasks)| {
                 let id = take_ids(meta, META_NEXT_TASK, 1)?;
-                let task = Task {
-                    id,
-                    kind: TaskKind::Retrain(retrain.clone()),
-                    status: TaskStatus::Enqueued,
-                    error: None,
-                    enqueued_ms: now_ms(),
-                    started_ms: None,
-                    finished_ms: None,
-                    stages: Vec::new(),
-                    attempts: 0,
-                    vocabulary: None,
-                    duplicate_of: None,
-                };
+                let task = Task::enqueued(id, TaskKind::Retrain(retrain.clone()), now_ms());
                 match Self::task_value(&task) {
                     Ok(v) => tasks.insert(&id_key(id), v)?,
                     Err(e) => return abort(e),

@@ -55,26 +55,30 @@ impl Server {
 
     /// SIGTERM, then waits for a clean exit.
     pub fn stop(mut self) {
-        let pid = self.child.id().to_string();
-        let ok = Command::new("kill")
-            .args(["-TERM", &pid])
-            .status()
-            .unwrap()
-            .success();
-        assert!(ok);
-        let start = Instant::now();
-        loop {
-            if let Some(status) = self.child.try_wait().unwrap() {
-                assert!(status.success(), "graceful exit, got {status}");
-                break;
-            }
-            assert!(
-                start.elapsed() < Duration::from_secs(60),
-                "server did not stop"
-            );
-            std::thread::sleep(Duration::from_millis(20));
-        }
+        let status = terminate(&mut self.child, "server");
+        assert!(status.success(), "graceful exit, got {status}");
         std::mem::forget(self);
+    }
+}
+
+/// Sends SIGTERM to `child` and waits (at most a minute) for it to exit.
+pub fn terminate(child: &mut Child, what: &str) -> std::process::ExitStatus {
+    let ok = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap()
+        .success();
+    assert!(ok);
+    let start = Instant::now();
+    loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            return status;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "{what} did not stop"
+        );
+        std::thread::sleep(Duration::from_millis(20));
     }
 }
 
