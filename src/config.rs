@@ -214,6 +214,33 @@ mod tests {
     }
 
     #[test]
+    fn the_papers_best_variant_differs_from_the_literal_one_in_words_and_time_only() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("config");
+        let best = Config::load_with_env(Some(&dir.join("paper-best.toml")), []).unwrap();
+        assert_eq!(best.vocabulary.sigma_rule, heatseek_descriptor::SigmaRule::Hard);
+        assert_eq!(best.pipeline.ssbof_time, 256.0);
+        assert_eq!(best.pipeline.area, 2e4);
+        assert_eq!(best.ranking, RankingParams::paper());
+        // The files themselves, less the keys the variant is about.
+        let table = |name: &str| -> toml::Table {
+            let mut t: toml::Table = std::fs::read_to_string(dir.join(name))
+                .unwrap()
+                .parse()
+                .unwrap();
+            for (section, key) in [
+                ("vocabulary", "sigma_rule"),
+                ("vocabulary", "sigma_factor"),
+                ("pipeline", "ssbof_time"),
+                ("pipeline", "area"),
+            ] {
+                t[section].as_table_mut().unwrap().remove(key);
+            }
+            t
+        };
+        assert_eq!(table("paper-best.toml"), table("paper.toml"));
+    }
+
+    #[test]
     fn the_si_hks_configuration_file_names_the_default_si_hks() {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/si_hks.toml");
         let c = Config::load_with_env(Some(&path), []).unwrap();

@@ -129,6 +129,7 @@ impl std::str::FromStr for Protocol {
 /// The order rows are listed in (the paper's, then others alphabetically).
 fn order(t: &str) -> usize {
     [
+        "null",
         "isometry",
         "topology",
         "isometry+topology",
@@ -152,8 +153,11 @@ pub fn evaluate(labels: &[Label], rankings: &[Vec<(usize, f64)>]) -> (Vec<Row>, 
 /// labelled shape that is a positive must have one (others may be empty).
 /// A transformation's row ranks its queries against `protocol`'s database
 /// (the ranking restricted to it, order kept). Returns one row per
-/// transformation of the positives (not `null`), then "All", and the
-/// per-query rows (of "All").
+/// transformation of the positives, then "All", and the per-query rows (of
+/// "All"). The `null` row (the untransformed shapes as queries, against
+/// every transformed shape and the negatives) is the baseline that the
+/// other rows are read against: a transformation costs what its row loses
+/// to it.
 pub fn evaluate_with(
     labels: &[Label],
     rankings: &[Vec<(usize, f64)>],
@@ -166,7 +170,7 @@ pub fn evaluate_with(
     let positive = |i: usize| size[labels[i].class.as_str()] >= 2;
     let mut by_t: BTreeMap<(usize, String), Vec<usize>> = BTreeMap::new();
     for (i, l) in labels.iter().enumerate() {
-        if positive(i) && l.transformation != "null" {
+        if positive(i) {
             by_t.entry((order(&l.transformation), l.transformation.clone()))
                 .or_default()
                 .push(i);
@@ -333,14 +337,15 @@ mod tests {
         });
         let (rows, per_query) = evaluate(&l, &r);
         let names: Vec<&str> = rows.iter().map(|r| r.transformation.as_str()).collect();
-        assert_eq!(names, ["isometry", "noise", "All"]);
+        assert_eq!(names, ["null", "isometry", "noise", "All"]);
         let all = rows.last().unwrap();
         assert_eq!(all.queries, 5, "the negative is not a query");
         assert_eq!(all.eer, 0.0);
         assert_eq!(all.fpr_at_fnr_1, 0.0);
         assert_eq!(all.map, 1.0);
         assert_eq!(all.nearest_neighbour, 1.0);
-        assert_eq!(rows[0].queries, 2);
+        assert_eq!(rows[0].queries, 2, "the two null shapes");
+        assert_eq!(rows[1].queries, 2);
         assert_eq!(per_query.len(), 5);
         assert!(per_query.iter().all(|q| q.first_relevant_rank == 1));
     }
@@ -412,6 +417,16 @@ mod tests {
             paper.nearest_neighbour
         );
         assert!(paper.eer > library.eer);
+        // The null row: each class's untransformed shape against the
+        // transformed ones (and no other null shape). Cat's finds its noise
+        // shapes first, dog's finds cat's noise shapes first.
+        let null = evaluate_with(&l, &r, Protocol::Paper)
+            .0
+            .into_iter()
+            .find(|r| r.transformation == "null")
+            .unwrap();
+        assert_eq!(null.queries, 2);
+        assert!((null.nearest_neighbour - 0.5).abs() < 1e-12);
         // "All" is the same under both.
         let all = |p: Protocol| evaluate_with(&l, &r, p).0.pop().unwrap();
         assert_eq!(all(Protocol::Paper), all(Protocol::Library));
