@@ -350,11 +350,12 @@ fn measure(
             ms.sort_by(f64::total_cmp);
             let median = ms[ms.len() / 2];
             println!(
-                "similar({}, k = 10) over {} shapes, {label} ranking {:?}/{}: median {:.2} ms of {}",
+                "similar({}, k = 10) over {} shapes, {label} ranking {:?}/{}/{}: median {:.2} ms of {}",
                 method.name(),
                 lib.len(),
                 ranking.bag_normalization,
                 ranking.query_expansion,
+                ranking.neighbourhood,
                 median,
                 ms.len()
             );

@@ -217,7 +217,10 @@ mod tests {
     fn the_papers_best_variant_differs_from_the_literal_one_in_words_and_time_only() {
         let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("config");
         let best = Config::load_with_env(Some(&dir.join("paper-best.toml")), []).unwrap();
-        assert_eq!(best.vocabulary.sigma_rule, heatseek_descriptor::SigmaRule::Hard);
+        assert_eq!(
+            best.vocabulary.sigma_rule,
+            heatseek_descriptor::SigmaRule::Hard
+        );
         assert_eq!(best.pipeline.ssbof_time, 256.0);
         assert_eq!(best.pipeline.area, 2e4);
         assert_eq!(best.ranking, RankingParams::paper());

@@ -82,6 +82,12 @@ pub struct Args {
     /// shape, heatseek's first rounds). "All" is the same under both.
     #[arg(long, default_value = "paper")]
     protocol: Protocol,
+    /// Also write each method's distance matrix, `distances_<method>.tsv`
+    /// in the report folder: a header of the labelled files, then one row
+    /// per query file, its distance to every file (0 to itself), for
+    /// studies of other rankings outside heatseek.
+    #[arg(long)]
+    distances: bool,
     /// With --make-benchmark: transformation strengths (1 mild … 5 strong).
     #[arg(long, value_delimiter = ',', default_value = "1,3,5")]
     strengths: Vec<u32>,
@@ -244,6 +250,13 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
             })
             .collect();
         let rank_s = t.elapsed().as_secs_f64();
+        if args.distances {
+            write_distances(
+                &out.join(format!("distances_{}.tsv", method.name())),
+                &kept,
+                &rankings,
+            )?;
+        }
         let (rows, per_query) = evaluate_with(&kept, &rankings, args.protocol);
         md.push_str(&markdown_table(method_title(method), &rows));
         md.push_str(&format!(
@@ -310,6 +323,39 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     writeln!(stdout, "{md}")?;
     writeln!(stdout, "report written to {}", out.display())?;
     Ok(ExitCode::SUCCESS)
+}
+
+/// The distance matrix of `rankings` (query `q`'s row: its distance to
+/// every labelled file, 0 on the diagonal, empty where a file is not ranked).
+fn write_distances(
+    path: &std::path::Path,
+    labels: &[Label],
+    rankings: &[Vec<(usize, f64)>],
+) -> anyhow::Result<()> {
+    use std::fmt::Write as _;
+    let mut s = String::from("query");
+    for l in labels {
+        write!(s, "\t{}", l.file)?;
+    }
+    s.push('\n');
+    let mut row = vec![f64::NAN; labels.len()];
+    for (q, ranking) in rankings.iter().enumerate() {
+        row.fill(f64::NAN);
+        row[q] = 0.0;
+        for &(j, d) in ranking {
+            row[j] = d;
+        }
+        s.push_str(&labels[q].file);
+        for d in &row {
+            if d.is_nan() {
+                s.push('\t');
+            } else {
+                write!(s, "\t{d}")?;
+            }
+        }
+        s.push('\n');
+    }
+    std::fs::write(path, s).with_context(|| format!("writing {}", path.display()))
 }
 
 fn method_title(m: Method) -> &'static str {

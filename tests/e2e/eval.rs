@@ -90,7 +90,7 @@ fn make_benchmark_then_evaluate_it() {
         .arg(&bench)
         .arg("--out")
         .arg(&report)
-        .args(["--jobs", "2"])
+        .args(["--jobs", "2", "--distances"])
         .output()
         .unwrap();
     assert!(
@@ -104,6 +104,7 @@ fn make_benchmark_then_evaluate_it() {
         "| BoF |",
         "| Shape DNA |",
         "| All |",
+        "| null |",
         "| isometry |",
         "| partiality |",
     ] {
@@ -136,6 +137,44 @@ fn make_benchmark_then_evaluate_it() {
     }
     let csv = std::fs::read_to_string(report.join("ranks.csv")).unwrap();
     assert_eq!(csv.lines().count(), 1 + 3 * 27);
+    // The distance matrices: 28 × 28, zero on the diagonal, symmetric for
+    // Shape DNA (no query expansion), and ranking as ranks.csv says.
+    for method in ["ssbof", "shapedna"] {
+        let text = std::fs::read_to_string(report.join(format!("distances_{method}.tsv"))).unwrap();
+        let mut lines = text.lines();
+        let header: Vec<&str> = lines.next().unwrap().split('\t').collect();
+        assert_eq!(header.len(), 29);
+        let m: Vec<(String, Vec<f64>)> = lines
+            .map(|l| {
+                let mut cols = l.split('\t');
+                let file = cols.next().unwrap().to_string();
+                (file, cols.map(|c| c.parse().unwrap()).collect())
+            })
+            .collect();
+        assert_eq!(m.len(), 28);
+        for (i, (file, row)) in m.iter().enumerate() {
+            assert_eq!(file, header[i + 1]);
+            assert_eq!(row.len(), 28);
+            assert_eq!(row[i], 0.0);
+            assert!(row.iter().all(|d| d.is_finite() && *d >= 0.0));
+            if method == "shapedna" {
+                for (j, d) in row.iter().enumerate() {
+                    assert!((d - m[j].1[i]).abs() <= 1e-9 * d.max(1.0), "{file} {j}");
+                }
+            }
+        }
+        for line in csv.lines().skip(1).filter(|l| l.starts_with(method)) {
+            let cols: Vec<&str> = line.split(',').collect();
+            let q = header.iter().position(|h| *h == cols[1]).unwrap() - 1;
+            let nearest = header.iter().position(|h| *h == cols[8]).unwrap() - 1;
+            let row = &m[q].1;
+            let min = (0..28)
+                .filter(|&j| j != q)
+                .map(|j| row[j])
+                .fold(f64::INFINITY, f64::min);
+            assert_eq!(row[nearest], min, "{line}");
+        }
+    }
 
     // Halves: disjoint classes that together make the whole benchmark, the
     // store reused (nothing ingested again). Half 1 retrains on its own

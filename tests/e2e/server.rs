@@ -261,7 +261,6 @@ fn upload_retrain_search_delete_and_restart() {
             ),
         ),
     ];
-    let mut search_answers = Vec::new();
     for (want, mesh) in &queries {
         for method in ["ssbof", "bof"] {
             let (status, r) = post_json(
@@ -288,7 +287,6 @@ fn upload_retrain_search_delete_and_restart() {
                 .map(|m| m["distance"].as_f64().unwrap())
                 .collect();
             assert!(d.windows(2).all(|w| w[0] <= w[1]));
-            search_answers.push(r["matches"].clone());
         }
     }
     // k as large as the library ranks all of it; a collection filter.
@@ -457,6 +455,24 @@ fn upload_retrain_search_delete_and_restart() {
             get(&server.url(&format!("/shapes/{}/similar?k=10", ids[*n]))).json()["matches"].clone()
         })
         .collect();
+    // The searches by model again: the delete changed their distances
+    // (measured in neighbourhood radii of the library as it is now).
+    let mut search_answers = Vec::new();
+    for (_, mesh) in &queries {
+        for method in ["ssbof", "bof"] {
+            let (_, r) = post_json(
+                &server.url(&format!("/search?k=3&method={method}&format=off")),
+                &write::off(mesh),
+                "application/octet-stream",
+            );
+            assert!(r["matches"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .all(|m| m["id"] != victim));
+            search_answers.push(r["matches"].clone());
+        }
+    }
     server.stop();
 
     // Restart: identical answers from the store on disk.

@@ -2,7 +2,10 @@
 //! machine's measured memory read bandwidth.
 //!
 //! `cargo run --release -p heatseek-index --example bench_index -- [N,N,...] [queries]`
-//! (default sizes 10000,100000,1000000 and 50 queries).
+//! (default sizes 10000,100000,1000000 and 50 queries). With
+//! `HEATSEEK_BENCH_NEIGHBOURHOOD=k` it also times building the neighbourhood
+//! scales of every row (`Index::keep_neighbourhoods`) and an insert and a
+//! removal that keep them exact.
 //!
 //! Vectors: V = 48 words, D = 48·49/2 = 1176 packed upper-triangle entries of
 //! h hᵀ with h a skewed (squared-exponential) word histogram, times
@@ -258,5 +261,31 @@ fn main() {
             mem_f32 as f64 / 1e6,
             mem_all as f64 / 1e6
         );
+        if let Some(k) = std::env::var("HEATSEEK_BENCH_NEIGHBOURHOOD")
+            .ok()
+            .and_then(|v| v.parse::<usize>().ok())
+        {
+            let t = Instant::now();
+            index.keep_neighbourhoods(k);
+            let build = t.elapsed().as_secs_f64();
+            let (mut ins, mut rem) = (Vec::new(), Vec::new());
+            for (i, q) in queries.iter().take(10).enumerate() {
+                let id = u64::MAX - i as u64;
+                let t = Instant::now();
+                index.insert(id, q).expect("insert");
+                ins.push(t.elapsed().as_secs_f64() * 1e3);
+                let t = Instant::now();
+                index.remove(id);
+                rem.push(t.elapsed().as_secs_f64() * 1e3);
+            }
+            ins.sort_by(f64::total_cmp);
+            rem.sort_by(f64::total_cmp);
+            println!(
+                "|   | N = {n}: neighbourhood scales (k = {k}) built in {build:.1} s; insert {:.1} ms, removal {:.1} ms (medians of 10) | | | | | | |",
+                ins[ins.len() / 2],
+                rem[rem.len() / 2]
+            );
+            index.keep_neighbourhoods(0);
+        }
     }
 }

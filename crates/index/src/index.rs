@@ -7,6 +7,7 @@ use rayon::prelude::*;
 
 use crate::codes::Codes;
 use crate::kernel;
+use crate::neighbourhood::Neighbourhoods;
 use crate::topk::{Scored, TopK};
 use crate::{IndexError, Metric};
 
@@ -130,6 +131,9 @@ pub struct Index {
     /// id → row.
     rows: HashMap<u64, usize>,
     codes: Option<Codes>,
+    /// Each row's distances to its k nearest other rows, if kept
+    /// ([`Index::keep_neighbourhoods`]).
+    neighbourhoods: Option<Neighbourhoods>,
 }
 
 impl Index {
@@ -154,6 +158,7 @@ impl Index {
             data: Vec::with_capacity(capacity.saturating_mul(dim)),
             rows: HashMap::with_capacity(capacity),
             codes: None,
+            neighbourhoods: None,
         })
     }
 
@@ -200,6 +205,10 @@ impl Index {
             + self.tags.capacity() * 4
             + self.rows.capacity() * 17
             + self.codes.as_ref().map_or(0, Codes::memory_bytes)
+            + self
+                .neighbourhoods
+                .as_ref()
+                .map_or(0, Neighbourhoods::memory_bytes)
     }
 
     /// Insert vector  #D under `id` with tag 0; replaces the vector (and tag)
@@ -214,6 +223,20 @@ impl Index {
     pub fn insert_tagged(&mut self, id: u64, tag: u32, vector: &[f32]) -> Result<(), IndexError> {
         self.check(vector)?;
         let d = self.dim;
+        if self.neighbourhoods.is_some() {
+            // The new row's list, and the new row offered to every other
+            // row's list: one pass over the rows. A replaced vector leaves
+            // first, so that the lists it was in are recomputed.
+            self.remove(id);
+            let distances = self.distances_to(vector);
+            if let Some(n) = &mut self.neighbourhoods {
+                for (r, &dist) in distances.iter().enumerate() {
+                    n.offer_to(r, dist);
+                }
+                let list = n.list_of(&distances, None);
+                n.push(list);
+            }
+        }
         if let Some(&r) = self.rows.get(&id) {
             self.data[r * d..(r + 1) * d].copy_from_slice(vector);
             self.tags[r] = tag;
@@ -233,12 +256,26 @@ impl Index {
     }
 
     /// Remove `id`; returns whether it was present. O(D): the last row moves
-    /// into the hole.
+    /// into the hole (with neighbourhoods, see [`Index::keep_neighbourhoods`]).
     pub fn remove(&mut self, id: u64) -> bool {
         let Some(r) = self.rows.remove(&id) else {
             return false;
         };
         let d = self.dim;
+        // The rows whose lists may hold the removed row: recomputed once it
+        // is gone.
+        let stale: Vec<u64> = match &self.neighbourhoods {
+            None => Vec::new(),
+            Some(n) => {
+                let distances = self.distances_to(&self.data[r * d..(r + 1) * d]);
+                distances
+                    .iter()
+                    .enumerate()
+                    .filter(|&(j, &dist)| j != r && n.holds(j, dist))
+                    .map(|(j, _)| self.ids[j])
+                    .collect()
+            }
+        };
         let last = self.ids.len() - 1;
         if r != last {
             self.data.copy_within(last * d..(last + 1) * d, r * d);
@@ -251,7 +288,110 @@ impl Index {
         if let Some(c) = &mut self.codes {
             c.swap_remove(r);
         }
+        if let Some(mut n) = self.neighbourhoods.take() {
+            n.swap_remove(r);
+            for other in stale {
+                let row = self.rows[&other];
+                let distances = self.distances_to(&self.data[row * d..(row + 1) * d]);
+                let list = n.list_of(&distances, Some(row));
+                n.set(row, list);
+            }
+            self.neighbourhoods = Some(n);
+        }
         true
+    }
+
+    /// Keeps, from now on, every row's distances to its `k` nearest other
+    /// rows (all tags), exact under [`Index::insert`] and [`Index::remove`]:
+    /// an insert then costs one pass over the rows (as a search does), a
+    /// removal one pass plus one per row that had the removed row among its
+    /// k nearest. Building them costs N passes (O(N²·D), over threads for
+    /// large N); `k` = 0 drops them. See [`Index::neighbourhood_scale`].
+    pub fn keep_neighbourhoods(&mut self, k: usize) {
+        if k == 0 {
+            self.neighbourhoods = None;
+            return;
+        }
+        if self.neighbourhoods.as_ref().is_some_and(|n| n.k == k) {
+            return;
+        }
+        let mut n = Neighbourhoods::new(k);
+        let d = self.dim;
+        let list_of =
+            |r: usize| n.list_of(&self.distances_to(&self.data[r * d..(r + 1) * d]), Some(r));
+        let lists: Vec<Vec<f32>> = if self.data.len() >= PARALLEL_MIN_ENTRIES / 16 {
+            (0..self.len()).into_par_iter().map(list_of).collect()
+        } else {
+            (0..self.len()).map(list_of).collect()
+        };
+        for l in lists {
+            n.push(l);
+        }
+        self.neighbourhoods = Some(n);
+    }
+
+    /// The k of [`Index::keep_neighbourhoods`], if kept.
+    pub fn neighbourhood_k(&self) -> Option<usize> {
+        self.neighbourhoods.as_ref().map(|n| n.k)
+    }
+
+    /// r_x of stored `id`: the mean distance to its k nearest other rows
+    /// (fewer when the index holds k or fewer others; 0 when it holds no
+    /// other). None without neighbourhoods or for an unknown id.
+    pub fn neighbourhood_scale(&self, id: u64) -> Option<f32> {
+        let n = self.neighbourhoods.as_ref()?;
+        Some(n.scales[*self.rows.get(&id)?])
+    }
+
+    /// The largest r_x of the rows (None without neighbourhoods or rows):
+    /// the bound that makes a scaled top-k exact from a finite pool.
+    pub fn max_neighbourhood_scale(&self) -> Option<f32> {
+        let n = self.neighbourhoods.as_ref()?;
+        n.scales.iter().copied().reduce(f32::max)
+    }
+
+    /// r_q of `query`  #D: its mean distance to its k nearest rows, `exclude`
+    /// left out (the query's own row, for a stored query). As
+    /// [`Index::neighbourhood_scale`] for a stored vector. None without
+    /// neighbourhoods.
+    pub fn query_neighbourhood_scale(
+        &self,
+        query: &[f32],
+        exclude: Option<u64>,
+    ) -> Result<Option<f32>, IndexError> {
+        let Some(k) = self.neighbourhood_k() else {
+            return Ok(None);
+        };
+        let hits = self.search(query, k + 1, Filter::All)?;
+        let list: Vec<f32> = hits
+            .iter()
+            .filter(|h| Some(h.id) != exclude)
+            .take(k)
+            .map(|h| h.distance)
+            .collect();
+        Ok(Some(crate::neighbourhood::mean(&list)))
+    }
+
+    /// distances  #N of `vector` to every row, in row order (the search
+    /// kernel's values).
+    fn distances_to(&self, vector: &[f32]) -> Vec<f32> {
+        let d = self.dim;
+        let block = self.block_rows();
+        let mut out = vec![0f32; self.len()];
+        let work =
+            |(rows, o): (&[f32], &mut [f32])| kernel::block_f32(self.metric, rows, vector, o);
+        if self.data.len() >= PARALLEL_MIN_ENTRIES {
+            self.data
+                .par_chunks(block * d)
+                .zip(out.par_chunks_mut(block))
+                .for_each(work);
+        } else {
+            self.data
+                .chunks(block * d)
+                .zip(out.chunks_mut(block))
+                .for_each(work);
+        }
+        out
     }
 
     /// (Re)build the 8-bit codes, fitting the quantizer to the vectors now

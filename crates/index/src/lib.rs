@@ -16,11 +16,17 @@
 //!   the best candidates in f32, and then every row whose lower bound does not
 //!   exclude it, so the result is provably the exact scan's.
 //!
+//! * Optional neighbourhood scales ([`Index::keep_neighbourhoods`]): each
+//!   row's distances to its k nearest other rows, kept exact under inserts
+//!   and removals, for the contextual dissimilarity measure the library
+//!   ranks by.
+//!
 //! The index depends on no other heatseek crate and does no I/O.
 
 mod codes;
 mod index;
 mod kernel;
+mod neighbourhood;
 mod topk;
 
 pub use index::{Filter, Hit, Index, Parallel, SearchParams, SearchStats};

@@ -357,3 +357,123 @@ fn codes_fitted_before_inserts_stay_exact() {
     index.drop_codes();
     assert!(!index.has_codes());
 }
+
+/// Reference neighbourhood scale of `id`: the mean of its k smallest
+/// distances to the other vectors of the model.
+fn reference_scale(model: &BTreeMap<u64, (u32, Vec<f32>)>, id: u64, k: usize) -> f32 {
+    let v = &model[&id].1;
+    let mut d: Vec<f32> = model
+        .iter()
+        .filter(|(&other, _)| other != id)
+        .map(|(_, (_, w))| Metric::L1.distance(v, w).unwrap())
+        .collect();
+    d.sort_by(f32::total_cmp);
+    d.truncate(k);
+    if d.is_empty() {
+        0.0
+    } else {
+        (d.iter().map(|&x| x as f64).sum::<f64>() / d.len() as f64) as f32
+    }
+}
+
+#[test]
+fn neighbourhood_scales_stay_exact_through_inserts_replacements_and_removals() {
+    let mut rng = Rng(77);
+    let (d, k) = (24, 5);
+    let mut index = Index::new(Metric::L1, d).unwrap();
+    let mut model: BTreeMap<u64, (u32, Vec<f32>)> = BTreeMap::new();
+    // Some rows before the scales are kept (built in one go), the rest
+    // maintained one update at a time.
+    for id in 0..40u64 {
+        let v = rng.vector(d);
+        index.insert(id, &v).unwrap();
+        model.insert(id, (0, v));
+    }
+    assert_eq!(index.neighbourhood_scale(3), None, "not kept yet");
+    index.keep_neighbourhoods(k);
+    assert_eq!(index.neighbourhood_k(), Some(k));
+    let check = |index: &Index, model: &BTreeMap<u64, (u32, Vec<f32>)>| {
+        let mut max = 0f32;
+        for &id in model.keys() {
+            let want = reference_scale(model, id, k);
+            let got = index.neighbourhood_scale(id).unwrap();
+            assert!(
+                (got - want).abs() <= 1e-6 * want.max(1.0),
+                "{id}: {got} vs {want}"
+            );
+            // The scale of a stored vector asked for as a query, itself left
+            // out, is the same.
+            let q = index
+                .query_neighbourhood_scale(&model[&id].1, Some(id))
+                .unwrap()
+                .unwrap();
+            assert!(
+                (q - want).abs() <= 1e-6 * want.max(1.0),
+                "{id}: {q} vs {want}"
+            );
+            max = max.max(want);
+        }
+        let got = index.max_neighbourhood_scale().unwrap();
+        assert!((got - max).abs() <= 1e-6 * max.max(1.0));
+    };
+    check(&index, &model);
+    for step in 0..120 {
+        match rng.below(3) {
+            // A new vector, sometimes a near-copy of a stored one (which then
+            // enters that one's list first).
+            0 => {
+                let id = 1000 + step;
+                let v = if step % 4 == 0 && !model.is_empty() {
+                    let base = model
+                        .values()
+                        .nth(rng.below(model.len()))
+                        .unwrap()
+                        .1
+                        .clone();
+                    base.iter().map(|x| x + 1e-3 * rng.unit()).collect()
+                } else {
+                    rng.vector(d)
+                };
+                index.insert(id, &v).unwrap();
+                model.insert(id, (0, v));
+            }
+            // A stored id gets another vector.
+            1 if !model.is_empty() => {
+                let id = *model.keys().nth(rng.below(model.len())).unwrap();
+                let v = rng.vector(d);
+                index.insert(id, &v).unwrap();
+                model.insert(id, (0, v));
+            }
+            _ if model.len() > 2 => {
+                let id = *model.keys().nth(rng.below(model.len())).unwrap();
+                assert!(index.remove(id));
+                model.remove(&id);
+            }
+            _ => {}
+        }
+        if step % 10 == 0 {
+            check(&index, &model);
+        }
+    }
+    check(&index, &model);
+    // Down to fewer rows than k: every list holds all the others.
+    let ids: Vec<u64> = model.keys().copied().collect();
+    for &id in &ids[3..] {
+        index.remove(id);
+        model.remove(&id);
+    }
+    check(&index, &model);
+    index.remove(ids[0]);
+    index.remove(ids[1]);
+    model.remove(&ids[0]);
+    model.remove(&ids[1]);
+    assert_eq!(index.neighbourhood_scale(ids[2]), Some(0.0), "alone");
+    index.keep_neighbourhoods(0);
+    assert_eq!(index.neighbourhood_scale(ids[2]), None);
+    assert_eq!(
+        index
+            .query_neighbourhood_scale(&model[&ids[2]].1, None)
+            .unwrap(),
+        None
+    );
+}

@@ -160,6 +160,23 @@ impl Snapshot {
         Ok(())
     }
 
+    /// Drops the neighbourhood scales once the library has outgrown
+    /// `[ranking] neighbourhood_max_shapes` (see [`finish_indexes`]).
+    fn bound_neighbourhoods(&mut self, ranking: &RankingParams) {
+        if let (Some(bof), Some(ssbof)) = (&mut self.bof, &mut self.ssbof) {
+            if bof.neighbourhood_k().is_some() && neighbourhood_k(ranking, bof.len()) == 0 {
+                bof.keep_neighbourhoods(0);
+                ssbof.keep_neighbourhoods(0);
+                tracing::warn!(
+                    shapes = bof.len(),
+                    max = ranking.neighbourhood_max_shapes,
+                    "the library outgrew [ranking] neighbourhood_max_shapes: BoF and SS-BoF \
+                     rank without neighbourhood scaling from now on"
+                );
+            }
+        }
+    }
+
     /// The index a method searches (`None`: a bag method before any
     /// vocabulary).
     fn index(&self, method: Method) -> Option<&Index> {
@@ -181,6 +198,38 @@ fn encoding_indexes(words: usize, capacity: usize) -> Result<(Index, Index), Lib
         Index::with_capacity(Metric::L1, words, capacity)?,
         Index::with_capacity(Metric::L1, words * (words + 1) / 2, capacity)?,
     ))
+}
+
+/// Readies freshly filled encoding indexes for searching: the SS-BoF codes
+/// of a large library, and the neighbourhood scales of `[ranking]
+/// neighbourhood` while the library is within `neighbourhood_max_shapes`.
+fn finish_indexes(bof: &mut Index, ssbof: &mut Index, ranking: &RankingParams) {
+    if ssbof.len() >= CODES_FROM {
+        ssbof.build_codes();
+    }
+    let k = neighbourhood_k(ranking, bof.len());
+    if k > 0 {
+        let started = Instant::now();
+        bof.keep_neighbourhoods(k);
+        ssbof.keep_neighbourhoods(k);
+        tracing::debug!(
+            shapes = bof.len(),
+            ms = started.elapsed().as_secs_f64() * 1e3,
+            "neighbourhood scales built"
+        );
+    } else {
+        bof.keep_neighbourhoods(0);
+        ssbof.keep_neighbourhoods(0);
+    }
+}
+
+/// The neighbourhood k for a library of `shapes` (0: no scaling).
+fn neighbourhood_k(ranking: &RankingParams, shapes: usize) -> usize {
+    if shapes > ranking.neighbourhood_max_shapes {
+        0
+    } else {
+        ranking.neighbourhood
+    }
 }
 
 /// What a query model is compared by.
@@ -393,9 +442,15 @@ impl Library {
                 store.put_encodings(v.version, &batch)?;
                 store.flush()?;
             }
-            if let Some(ss) = &mut snap.ssbof {
-                if ss.len() >= CODES_FROM {
-                    ss.build_codes();
+            if let (Some(bof), Some(ssbof)) = (&mut snap.bof, &mut snap.ssbof) {
+                finish_indexes(bof, ssbof, &ranking);
+                if bof.neighbourhood_k().is_none() && ranking.neighbourhood > 0 {
+                    tracing::warn!(
+                        shapes = bof.len(),
+                        max = ranking.neighbourhood_max_shapes,
+                        "the library is larger than [ranking] neighbourhood_max_shapes: \
+                         BoF and SS-BoF rank without neighbourhood scaling"
+                    );
                 }
             }
         }
@@ -525,6 +580,7 @@ impl Library {
         }
         if let Some(e) = encoding {
             s.insert_encoding(record.id, tag, e, self.ranking.bag_normalization)?;
+            s.bound_neighbourhoods(&self.ranking);
         }
         s.shapes.insert(
             record.id,
@@ -617,9 +673,7 @@ impl Library {
             }
         }
         retag(&mut bof, &mut ssbof, &tags)?;
-        if ssbof.len() >= CODES_FROM {
-            ssbof.build_codes();
-        }
+        finish_indexes(&mut bof, &mut ssbof, &self.ranking);
         {
             let mut s = self.write();
             s.vocabulary = Some(record.clone());
@@ -806,7 +860,6 @@ impl Library {
         let want = k
             .saturating_add(exclude.is_some() as usize)
             .min(index.len());
-        let direct = index.search_with(vector, want, filter, &SearchParams::default())?;
         let expanded;
         let expanded_vector = if expansion > 0 && k > 0 {
             let want = expansion
@@ -824,34 +877,48 @@ impl Library {
         } else {
             None
         };
+        // Neighbourhood scaling (`[ranking] neighbourhood`): r_q of the query
+        // (its own row left out) and the largest r_x, which bounds how far a
+        // scaled top k can reach into the unscaled order.
+        let scales = match (method.needs_vocabulary(), index.max_neighbourhood_scale()) {
+            (true, Some(r_max)) if k > 0 => index
+                .query_neighbourhood_scale(vector, exclude)?
+                .map(|r_q| (r_q, r_max)),
+            _ => None,
+        };
         // With expansion a shape's distance is the smaller of its distances
         // to the query and to the expanded query: expansion pulls in the
         // members of the query's class that the query alone ranks low, and
         // never pushes the query's own shape (distance 0 to the query) off
         // rank 1, nor reports it at the expanded query's distance. The top k
-        // of the minimum lie in the union of the two top-k lists.
-        let hits = match expanded_vector {
-            None => direct,
-            Some(v) => {
-                let second = index.search_with(v, want, filter, &SearchParams::default())?;
-                let mut best: HashMap<ShapeId, f32> = HashMap::with_capacity(2 * want);
-                for h in direct.into_iter().chain(second) {
-                    let d = best.entry(h.id).or_insert(h.distance);
-                    *d = d.min(h.distance);
+        // of the minimum lie in the union of the two top-k lists. With
+        // scaling, the pool of each list grows until no shape outside it can
+        // score below the k-th: one outside both lists has an unscaled
+        // distance of at least the smaller of their last ones, d_P, so a
+        // scaled one of at least d_P / max(r_q, r_max).
+        let hits = crate::ranking::merged_top(
+            want,
+            index.len(),
+            scales,
+            |pool| {
+                let direct = index.search_with(vector, pool, filter, &SearchParams::default())?;
+                let mut lists = vec![direct];
+                if let Some(v) = expanded_vector {
+                    lists.push(index.search_with(v, pool, filter, &SearchParams::default())?);
                 }
-                let mut hits: Vec<_> = best.into_iter().collect();
-                hits.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
-                hits.truncate(want);
-                hits.into_iter()
-                    .enumerate()
-                    .map(|(i, (id, distance))| heatseek_index::Hit {
-                        id,
-                        distance,
-                        rank: i + 1,
-                    })
-                    .collect()
-            }
-        };
+                Ok::<_, LibraryError>(lists)
+            },
+            |id| index.neighbourhood_scale(id),
+        )?;
+        let hits: Vec<heatseek_index::Hit> = hits
+            .into_iter()
+            .enumerate()
+            .map(|(i, (id, distance))| heatseek_index::Hit {
+                id,
+                distance,
+                rank: i + 1,
+            })
+            .collect();
         let mut matches = Vec::with_capacity(hits.len());
         for h in hits {
             if Some(h.id) == exclude {
@@ -1275,8 +1342,8 @@ impl Library {
             ssbof.remove(id);
         }
         retag(&mut bof, &mut ssbof, &tags)?;
-        if ssbof.len() >= CODES_FROM {
-            ssbof.build_codes();
+        if self.indexes {
+            finish_indexes(&mut bof, &mut ssbof, &self.ranking);
         }
         // A shared store refuses the switch while shapes committed by other
         // processes lack an encoding of the new version: encode, retry.

@@ -16,6 +16,20 @@
 //!   distance to that average. A partial or welded query is pulled toward
 //!   the complete members of its class, which is where the paper's pipeline
 //!   loses most.
+//! - Neighbourhood scaling, after the contextual dissimilarity measure of
+//!   Jégou, Harzallah and Schmid (CVPR 2007): the distance d(q, x) is
+//!   divided by max(r_q, r_x), r_x the mean distance (of the normalized
+//!   bags, without expansion) of x to its `neighbourhood` nearest shapes.
+//!   The paper ranks with one threshold for every query (its ROC, Sec. 5);
+//!   but the members of a strongly articulated class, or a shape with holes
+//!   and its complete relatives, lie farther apart than the members of a
+//!   rigid class, so a threshold that accepts the first pairs accepts most
+//!   strangers of the second. Measured in neighbourhood radii, pairs of
+//!   every class are on one scale. Jégou et al. divide by √(r_q · r_x); the
+//!   larger radius ranked better on the benchmark of `../shared/data`
+//!   (README, retrieval quality, second round): "All" EER 10.8% → 6.4% and
+//!   FPR at FNR = 1% 71% → 19% (SS-BoF), where the geometric mean gave 9.3%
+//!   and 36% and made the partiality row worse.
 
 use serde::{Deserialize, Serialize};
 
@@ -44,6 +58,16 @@ pub struct RankingParams {
     /// 10.03% EER, within the vocabulary-seed spread): a class smaller than
     /// the expansion pulls strangers in.
     pub query_expansion: usize,
+    /// k of the neighbourhood scaling (0: off, the paper): BoF and SS-BoF
+    /// distances are divided by max(r_q, r_x). Reported distances are then
+    /// these scaled values, about 1 at a shape's typical neighbour. 25 by the
+    /// study (about one benchmark class: 15 to 40 were all better than none).
+    pub neighbourhood: usize,
+    /// Libraries of more shapes than this rank without the scaling: keeping
+    /// every shape's k nearest distances exact costs a pass over the library
+    /// per insert and N passes to build (O(N²) at start), which is what
+    /// bounds it.
+    pub neighbourhood_max_shapes: usize,
 }
 
 impl Default for RankingParams {
@@ -51,16 +75,21 @@ impl Default for RankingParams {
         RankingParams {
             bag_normalization: BagNormalization::Hellinger,
             query_expansion: 4,
+            neighbourhood: 25,
+            neighbourhood_max_shapes: 20_000,
         }
     }
 }
 
 impl RankingParams {
-    /// The paper's comparison: raw bags, no expansion.
+    /// The paper's comparison: raw bags, no expansion, no neighbourhood
+    /// scaling.
     pub fn paper() -> Self {
         RankingParams {
             bag_normalization: BagNormalization::None,
             query_expansion: 0,
+            neighbourhood: 0,
+            ..RankingParams::default()
         }
     }
 }
@@ -85,6 +114,78 @@ pub fn normalize_bag(bag: &[f32], normalization: BagNormalization) -> Vec<f32> {
                 })
                 .collect()
         }
+    }
+}
+
+/// The neighbourhood-scaled distance d / max(r_q, r_x) (0 stays 0, so an
+/// exact copy keeps rank 1; two scales of 0, shapes with k exact copies,
+/// count as 1e-20).
+pub fn scaled_distance(d: f32, r_query: f32, r_shape: f32) -> f32 {
+    if d <= 0.0 {
+        return 0.0;
+    }
+    (d as f64 / (r_query.max(r_shape) as f64).max(1e-20)) as f32
+}
+
+/// The top `want` of a library of `len` shapes by the smaller of a shape's
+/// distances in `lists(pool)` (each the top `pool` of one query vector, the
+/// query and its expansion), divided per [`scaled_distance`] by
+/// max(r_q, r_x) when `scales` = (r_q, r_max) is given (`scale_of`: r_x).
+/// Without scales one call with `pool` = `want` is exact. With them a shape
+/// outside every list has an unscaled distance of at least d_P, the smallest
+/// of the lists' last distances, hence a scaled one of at least d_P /
+/// max(r_q, r_max): the pool grows (×4 from max(4·want, 64)) until the k-th
+/// score is within that bound or the lists hold everything.
+pub(crate) fn merged_top<E>(
+    want: usize,
+    len: usize,
+    scales: Option<(f32, f32)>,
+    mut lists: impl FnMut(usize) -> Result<Vec<Vec<heatseek_index::Hit>>, E>,
+    scale_of: impl Fn(u64) -> Option<f32>,
+) -> Result<Vec<(u64, f32)>, E> {
+    let mut pool = match scales {
+        None => want,
+        Some(_) => want.saturating_mul(4).max(64).min(len),
+    };
+    loop {
+        let lists = lists(pool)?;
+        // The smallest unscaled distance a shape outside every list can
+        // have (infinite once a list holds every admitted shape).
+        let floor = lists
+            .iter()
+            .map(|l| match l.last() {
+                Some(h) if l.len() == pool => h.distance,
+                _ => f32::INFINITY,
+            })
+            .fold(f32::INFINITY, f32::min);
+        let mut best: std::collections::HashMap<u64, f32> =
+            std::collections::HashMap::with_capacity(2 * pool);
+        for h in lists.into_iter().flatten() {
+            let d = best.entry(h.id).or_insert(h.distance);
+            *d = d.min(h.distance);
+        }
+        let mut hits: Vec<(u64, f32)> = match scales {
+            None => best.into_iter().collect(),
+            Some((r_q, _)) => best
+                .into_iter()
+                .map(|(id, d)| (id, scaled_distance(d, r_q, scale_of(id).unwrap_or(r_q))))
+                .collect(),
+        };
+        hits.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
+        let complete = match scales {
+            None => true,
+            Some((r_q, r_max)) => {
+                floor.is_infinite()
+                    || pool >= len
+                    || (hits.len() >= want
+                        && hits[want - 1].1 <= scaled_distance(floor, r_q, r_max))
+            }
+        };
+        if complete {
+            hits.truncate(want);
+            return Ok(hits);
+        }
+        pool = pool.saturating_mul(4).min(len);
     }
 }
 
@@ -137,6 +238,86 @@ mod tests {
         );
         let l1 = normalize_bag(&[2.0, 6.0], BagNormalization::L1);
         assert_eq!(l1, vec![0.25, 0.75]);
+    }
+
+    #[test]
+    fn scaled_distances_divide_by_the_larger_scale() {
+        assert_eq!(scaled_distance(6.0, 4.0, 3.0), 1.5);
+        assert_eq!(scaled_distance(6.0, 3.0, 4.0), 1.5);
+        assert_eq!(scaled_distance(0.0, 0.0, 3.0), 0.0);
+        assert_eq!(scaled_distance(1.0, 0.0, 2.0), 0.5);
+        assert!(scaled_distance(1.0, 0.0, 0.0).is_finite());
+        assert!(scaled_distance(1.0, 0.0, 0.0) > 1e9);
+    }
+
+    #[test]
+    fn the_scaled_top_k_is_exact_from_a_growing_pool() {
+        use heatseek_index::{Filter, Index, Metric};
+        // 600 vectors in clusters of very different spread, so that scales
+        // differ and the scaled order reaches deep into the unscaled one.
+        let mut state = 7u64;
+        let mut unit = move || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let d = 16;
+        let mut index = Index::new(Metric::L1, d).unwrap();
+        let mut vectors = Vec::new();
+        for id in 0..600u64 {
+            let spread = if id % 3 == 0 { 2.0 } else { 0.05 };
+            let centre = (id % 7) as f32;
+            let v: Vec<f32> = (0..d).map(|_| centre + spread * unit()).collect();
+            index.insert(id, &v).unwrap();
+            vectors.push(v);
+        }
+        index.keep_neighbourhoods(5);
+        let r_max = index.max_neighbourhood_scale().unwrap();
+        for q in [0u64, 1, 2, 301] {
+            let query = &vectors[q as usize];
+            let other: Vec<f32> = query.iter().map(|x| x + 0.01).collect();
+            let r_q = index
+                .query_neighbourhood_scale(query, Some(q))
+                .unwrap()
+                .unwrap();
+            let mut calls = Vec::new();
+            let got = merged_top(
+                11,
+                index.len(),
+                Some((r_q, r_max)),
+                |pool| {
+                    calls.push(pool);
+                    Ok::<_, heatseek_index::IndexError>(vec![
+                        index.search(query, pool, Filter::All)?,
+                        index.search(&other, pool, Filter::All)?,
+                    ])
+                },
+                |id| index.neighbourhood_scale(id),
+            )
+            .unwrap();
+            let mut want: Vec<(u64, f32)> = vectors
+                .iter()
+                .enumerate()
+                .map(|(id, v)| {
+                    let dist = Metric::L1
+                        .distance(query, v)
+                        .unwrap()
+                        .min(Metric::L1.distance(&other, v).unwrap());
+                    let r = index.neighbourhood_scale(id as u64).unwrap();
+                    (id as u64, scaled_distance(dist, r_q, r))
+                })
+                .collect();
+            want.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
+            want.truncate(11);
+            assert_eq!(got, want, "query {q}, pools {calls:?}");
+            assert_eq!(calls[0], 64);
+            if q == 1 {
+                // a tight query: strangers of the wide clusters come first,
+                // from beyond the first pool
+                assert!(calls.len() > 1, "{calls:?}");
+            }
+        }
     }
 
     #[test]

@@ -355,6 +355,8 @@ fn ranking_compares_normalized_bags_and_expands_the_query() {
     let hellinger = reopen(RankingParams {
         bag_normalization: BagNormalization::Hellinger,
         query_expansion: 0,
+        neighbourhood: 0,
+        ..RankingParams::default()
     });
     let root = |bag: &[f32]| normalize_bag(bag, BagNormalization::Hellinger);
     for &id in &ids {
@@ -376,6 +378,8 @@ fn ranking_compares_normalized_bags_and_expands_the_query() {
     let expanded = reopen(RankingParams {
         bag_normalization: BagNormalization::Hellinger,
         query_expansion: 2,
+        neighbourhood: 0,
+        ..RankingParams::default()
     });
     let first: Vec<u64> = plain.matches.iter().take(2).map(|m| m.id).collect();
     let mean: Vec<f32> = (0..root(&stored(q).bof).len())
@@ -415,6 +419,63 @@ fn ranking_compares_normalized_bags_and_expands_the_query() {
             .sqrt();
         assert!((m.distance - d).abs() <= 1e-3 * d.max(1.0));
     }
+    drop(expanded);
+
+    // Neighbourhood scaling on top: each of those distances divided by the
+    // larger of the two shapes' mean distances to their 3 nearest others
+    // (unexpanded), the whole library ranked by that.
+    let scaled = reopen(RankingParams {
+        bag_normalization: BagNormalization::Hellinger,
+        query_expansion: 2,
+        neighbourhood: 3,
+        neighbourhood_max_shapes: 1000,
+    });
+    let r = |x: u64| -> f32 {
+        let mut d: Vec<f32> = ids
+            .iter()
+            .filter(|&&y| y != x)
+            .map(|&y| l1(&root(&stored(x).bof), &root(&stored(y).bof)))
+            .collect();
+        d.sort_by(f32::total_cmp);
+        d[..3].iter().sum::<f32>() / 3.0
+    };
+    let mut want: Vec<(u64, f32)> = ids
+        .iter()
+        .filter(|&&m| m != q)
+        .map(|&m| {
+            let to_mean = l1(&mean, &root(&stored(m).bof));
+            let to_query = l1(&root(&stored(q).bof), &root(&stored(m).bof));
+            (m, to_mean.min(to_query) / r(q).max(r(m)))
+        })
+        .collect();
+    want.sort_by(|a, b| a.1.total_cmp(&b.1));
+    let got = scaled.similar(q, Method::Bof, ids.len(), None).unwrap();
+    assert_eq!(got.matches.len(), ids.len() - 1);
+    for (m, (id, d)) in got.matches.iter().zip(&want) {
+        assert!(
+            (m.distance - d).abs() <= 1e-4 * d.max(1.0),
+            "{} vs {d}",
+            m.distance
+        );
+        if m.id != *id {
+            // only a near tie may swap
+            assert!((want.iter().find(|w| w.0 == m.id).unwrap().1 - d).abs() < 1e-4);
+        }
+    }
+    // The top 3 alone (a pool smaller than the library) is the same.
+    let top3 = scaled.similar(q, Method::Bof, 3, None).unwrap();
+    assert_eq!(top3.matches[..], got.matches[..3]);
+    // A stored shape's own model is still first at distance 0.
+    let query = heatseek_ingest::QueryVectors {
+        vocabulary: Some(v),
+        encoding: Some(stored(q)),
+        shape_dna: scaled.vector(q, Method::Shapedna).unwrap(),
+    };
+    let own = scaled
+        .search(&query, Method::Bof, 2, None, None, &|_, _| unreachable!())
+        .unwrap();
+    assert_eq!((own.matches[0].id, own.matches[0].distance), (q, 0.0));
+    drop(scaled);
 }
 
 #[test]

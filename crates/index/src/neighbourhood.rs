@@ -1,0 +1,126 @@
+//! Neighbourhood scales: for every row, the distances to its k nearest other
+//! rows, kept exact under inserts and removals.
+//!
+//! They serve the contextual dissimilarity measure of Jégou, Harzallah and
+//! Schmid ("A contextual dissimilarity measure for accurate and efficient
+//! image search", CVPR 2007), the bag-of-features counterpart of the
+//! paper's ranking: a distance d(q, x) divided by √(r_q · r_x), where r_x is
+//! the mean distance of x to its k nearest neighbours. Shapes of a class
+//! whose members lie far apart (a strongly articulated animal) and shapes in
+//! a crowded region of descriptor space are then judged on the same scale,
+//! which is what a single threshold (the paper's ROC, Sec. 5) needs.
+//!
+//! Rows are kept in the index's row order: `lists[r]` belongs to row r and
+//! moves with it on a swap-remove.
+
+/// The k smallest distances of every row to the other rows.
+#[derive(Debug, Clone)]
+pub(crate) struct Neighbourhoods {
+    /// k, the neighbours per row (≥ 1).
+    pub k: usize,
+    /// lists  #N, each ascending, of min(k, N − 1) distances.
+    pub lists: Vec<Vec<f32>>,
+    /// scales  #N: the mean of each list (0 for an empty list).
+    pub scales: Vec<f32>,
+}
+
+impl Neighbourhoods {
+    pub fn new(k: usize) -> Self {
+        Neighbourhoods {
+            k: k.max(1),
+            lists: Vec::new(),
+            scales: Vec::new(),
+        }
+    }
+
+    /// The list of the k smallest of `distances`, leaving out position
+    /// `skip` (the row itself).
+    pub fn list_of(&self, distances: &[f32], skip: Option<usize>) -> Vec<f32> {
+        let mut list: Vec<f32> = Vec::with_capacity(self.k + 1);
+        for (j, &d) in distances.iter().enumerate() {
+            if Some(j) != skip {
+                offer(&mut list, self.k, d);
+            }
+        }
+        list
+    }
+
+    /// Appends a row's list.
+    pub fn push(&mut self, list: Vec<f32>) {
+        self.scales.push(mean(&list));
+        self.lists.push(list);
+    }
+
+    /// Offers distance `d` to row `r`'s list; keeps its scale current.
+    pub fn offer_to(&mut self, r: usize, d: f32) {
+        if offer(&mut self.lists[r], self.k, d) {
+            self.scales[r] = mean(&self.lists[r]);
+        }
+    }
+
+    /// Replaces row `r`'s list.
+    pub fn set(&mut self, r: usize, list: Vec<f32>) {
+        self.scales[r] = mean(&list);
+        self.lists[r] = list;
+    }
+
+    /// Whether a row at distance `d` from row `r` may be in its list (so
+    /// that removing that row changes the list).
+    pub fn holds(&self, r: usize, d: f32) -> bool {
+        let list = &self.lists[r];
+        list.len() < self.k || list.last().is_some_and(|&last| d <= last)
+    }
+
+    pub fn swap_remove(&mut self, r: usize) {
+        self.lists.swap_remove(r);
+        self.scales.swap_remove(r);
+    }
+
+    pub fn memory_bytes(&self) -> usize {
+        self.lists.capacity() * std::mem::size_of::<Vec<f32>>()
+            + self.lists.iter().map(|l| l.capacity() * 4).sum::<usize>()
+            + self.scales.capacity() * 4
+    }
+}
+
+/// Inserts `d` into the ascending `list` of at most `k` entries if it is
+/// among the k smallest; returns whether the list changed.
+pub(crate) fn offer(list: &mut Vec<f32>, k: usize, d: f32) -> bool {
+    if list.len() == k && list.last().is_some_and(|&last| d >= last) {
+        return false;
+    }
+    let at = list.partition_point(|&x| x <= d);
+    list.insert(at, d);
+    list.truncate(k);
+    true
+}
+
+/// The mean of `list` (0 when empty), summed in f64.
+pub(crate) fn mean(list: &[f32]) -> f32 {
+    if list.is_empty() {
+        return 0.0;
+    }
+    (list.iter().map(|&d| d as f64).sum::<f64>() / list.len() as f64) as f32
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn offer_keeps_the_k_smallest_in_order() {
+        let mut l = Vec::new();
+        for d in [5.0, 1.0, 4.0, 2.0, 3.0, 0.5] {
+            offer(&mut l, 3, d);
+        }
+        assert_eq!(l, vec![0.5, 1.0, 2.0]);
+        assert!(
+            !offer(&mut l, 3, 2.0),
+            "a tie with the last changes nothing"
+        );
+        assert!(offer(&mut l, 3, 1.5));
+        assert_eq!(l, vec![0.5, 1.0, 1.5]);
+        assert_eq!(mean(&l), 1.0);
+        assert_eq!(mean(&[]), 0.0);
+    }
+}
