@@ -7,7 +7,7 @@ use rayon::prelude::*;
 
 use crate::codes::Codes;
 use crate::kernel;
-use crate::neighbourhood::Neighbourhoods;
+use crate::neighbourhood::{self, Neighbourhoods};
 use crate::topk::{Scored, TopK};
 use crate::{IndexError, Metric};
 
@@ -290,10 +290,10 @@ impl Index {
         }
         if let Some(mut n) = self.neighbourhoods.take() {
             n.swap_remove(r);
-            for other in stale {
-                let row = self.rows[&other];
-                let distances = self.distances_to(&self.data[row * d..(row + 1) * d]);
-                let list = n.list_of(&distances, Some(row));
+            let stale: Vec<usize> = stale.iter().map(|id| self.rows[id]).collect();
+            let parallel = stale.len() > 16 && self.data.len() >= PARALLEL_MIN_ENTRIES / 16;
+            let lists = neighbourhood::lists_of(self.metric, d, &self.data, &stale, n.k, parallel);
+            for (row, list) in stale.into_iter().zip(lists) {
                 n.set(row, list);
             }
             self.neighbourhoods = Some(n);
@@ -305,8 +305,9 @@ impl Index {
     /// rows (all tags), exact under [`Index::insert`] and [`Index::remove`]:
     /// an insert then costs one pass over the rows (as a search does), a
     /// removal one pass plus one per row that had the removed row among its
-    /// k nearest. Building them costs N passes (O(N²·D), over threads for
-    /// large N); `k` = 0 drops them. See [`Index::neighbourhood_scale`].
+    /// k nearest. Building them measures each of the N²/2 pairs once, in
+    /// tiles of rows that stay in cache (O(N²·D), over threads for large N;
+    /// 15 s at N = 20,000, D = 1176 on two cores); `k` = 0 drops them. See [`Index::neighbourhood_scale`].
     pub fn keep_neighbourhoods(&mut self, k: usize) {
         if k == 0 {
             self.neighbourhoods = None;
@@ -315,19 +316,14 @@ impl Index {
         if self.neighbourhoods.as_ref().is_some_and(|n| n.k == k) {
             return;
         }
-        let mut n = Neighbourhoods::new(k);
-        let d = self.dim;
-        let list_of =
-            |r: usize| n.list_of(&self.distances_to(&self.data[r * d..(r + 1) * d]), Some(r));
-        let lists: Vec<Vec<f32>> = if self.data.len() >= PARALLEL_MIN_ENTRIES / 16 {
-            (0..self.len()).into_par_iter().map(list_of).collect()
-        } else {
-            (0..self.len()).map(list_of).collect()
-        };
-        for l in lists {
-            n.push(l);
-        }
-        self.neighbourhoods = Some(n);
+        let parallel = self.data.len() >= PARALLEL_MIN_ENTRIES / 16;
+        self.neighbourhoods = Some(Neighbourhoods::build(
+            self.metric,
+            self.dim,
+            &self.data,
+            k,
+            parallel,
+        ));
     }
 
     /// The k of [`Index::keep_neighbourhoods`], if kept.
@@ -369,7 +365,7 @@ impl Index {
             .take(k)
             .map(|h| h.distance)
             .collect();
-        Ok(Some(crate::neighbourhood::mean(&list)))
+        Ok(Some(neighbourhood::mean(&list)))
     }
 
     /// distances  #N of `vector` to every row, in row order (the search

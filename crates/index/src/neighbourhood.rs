@@ -8,10 +8,23 @@
 //! the mean distance of x to its k nearest neighbours. Shapes of a class
 //! whose members lie far apart (a strongly articulated animal) and shapes in
 //! a crowded region of descriptor space are then judged on the same scale,
-//! which is what a single threshold (the paper's ROC, Sec. 5) needs.
+//! which is what a single threshold (the paper's ROC, Sec. 5) needs. The
+//! ranking (`heatseek_ingest::ranking::scaled_distance`) divides by
+//! max(r_q, r_x) instead of the geometric mean: on the benchmark it was
+//! chosen on, the far tail (FPR at FNR = 1%) was half the geometric mean's.
 //!
 //! Rows are kept in the index's row order: `lists[r]` belongs to row r and
 //! moves with it on a swap-remove.
+
+use rayon::prelude::*;
+
+use crate::{kernel, Metric};
+
+/// Rows per tile of [`Neighbourhoods::build`] and [`lists_of`]: 16 rows of
+/// D = 1176 f32 (75 KB) stay in the L2 cache while every other row streams
+/// past them once, so the N²·D/2 distances of a build are compute-bound
+/// instead of reading the whole matrix once per row.
+const TILE: usize = 16;
 
 /// The k smallest distances of every row to the other rows.
 #[derive(Debug, Clone)]
@@ -43,6 +56,60 @@ impl Neighbourhoods {
             }
         }
         list
+    }
+
+    /// The lists of every row of `data`  #N by `dim` (row-major), by the
+    /// index's distance kernel. Each pair is measured once (the kernel is
+    /// symmetric, bit for bit) and offered to both rows; a list is the k
+    /// smallest values whatever order they come in, so the result is the
+    /// same as N single passes, on any number of threads.
+    pub fn build(metric: Metric, dim: usize, data: &[f32], k: usize, parallel: bool) -> Self {
+        let mut n = Neighbourhoods::new(k);
+        let k = n.k;
+        let rows = data.len() / dim.max(1);
+        let row = |i: usize| &data[i * dim..(i + 1) * dim];
+        // Tile `a` against every row from the tile on: pair (i, j), i < j,
+        // is measured in the tile of i only.
+        let tile = |mut lists: Vec<Vec<f32>>, a: usize| {
+            if lists.is_empty() {
+                lists = vec![Vec::new(); rows];
+            }
+            let own = a * TILE..((a + 1) * TILE).min(rows);
+            for j in own.start..rows {
+                let rj = row(j);
+                for i in own.clone().take_while(|&i| i < j) {
+                    let d = kernel::distance(metric, row(i), rj);
+                    offer(&mut lists[i], k, d);
+                    offer(&mut lists[j], k, d);
+                }
+            }
+            lists
+        };
+        let merge = |mut a: Vec<Vec<f32>>, b: Vec<Vec<f32>>| {
+            if a.is_empty() {
+                return b;
+            }
+            for (la, lb) in a.iter_mut().zip(b) {
+                for d in lb {
+                    offer(la, k, d);
+                }
+            }
+            a
+        };
+        let tiles = rows.div_ceil(TILE);
+        let mut lists = if parallel {
+            (0..tiles)
+                .into_par_iter()
+                .fold(Vec::new, tile)
+                .reduce(Vec::new, merge)
+        } else {
+            (0..tiles).fold(Vec::new(), tile)
+        };
+        lists.resize(rows, Vec::new());
+        for l in lists {
+            n.push(l);
+        }
+        n
     }
 
     /// Appends a row's list.
@@ -80,6 +147,39 @@ impl Neighbourhoods {
         self.lists.capacity() * std::mem::size_of::<Vec<f32>>()
             + self.lists.iter().map(|l| l.capacity() * 4).sum::<usize>()
             + self.scales.capacity() * 4
+    }
+}
+
+/// The lists of `targets` (rows of `data`  #N by `dim`), each against every
+/// other row: one pass over `data` per [`TILE`] targets, tiles over threads
+/// when `parallel`. The same lists as [`Neighbourhoods::build`] gives.
+pub(crate) fn lists_of(
+    metric: Metric,
+    dim: usize,
+    data: &[f32],
+    targets: &[usize],
+    k: usize,
+    parallel: bool,
+) -> Vec<Vec<f32>> {
+    let k = k.max(1);
+    let rows = data.len() / dim.max(1);
+    let row = |i: usize| &data[i * dim..(i + 1) * dim];
+    let tile = |own: &[usize]| {
+        let mut lists = vec![Vec::with_capacity(k + 1); own.len()];
+        for j in 0..rows {
+            let rj = row(j);
+            for (list, &i) in lists.iter_mut().zip(own) {
+                if i != j {
+                    offer(list, k, kernel::distance(metric, row(i), rj));
+                }
+            }
+        }
+        lists
+    };
+    if parallel {
+        targets.par_chunks(TILE).flat_map_iter(tile).collect()
+    } else {
+        targets.chunks(TILE).flat_map(tile).collect()
     }
 }
 

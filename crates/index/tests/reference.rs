@@ -477,3 +477,69 @@ fn neighbourhood_scales_stay_exact_through_inserts_replacements_and_removals() {
         None
     );
 }
+
+/// The tiled build of the scales (pairs measured once, tiles over threads)
+/// gives bit for bit the scales that one insert at a time maintains, on an
+/// index large enough for the parallel path and for removals that recompute
+/// more than one tile of rows; near-copies make ties and zero distances.
+#[test]
+fn neighbourhood_scales_built_in_tiles_match_those_kept_one_insert_at_a_time() {
+    let mut rng = Rng(5);
+    let (d, k) = (256, 25);
+    let mut built = Index::new(Metric::L1, d).unwrap();
+    let mut kept = Index::new(Metric::L1, d).unwrap();
+    kept.keep_neighbourhoods(k);
+    let mut vectors: Vec<Vec<f32>> = Vec::new();
+    for id in 0..300u64 {
+        let v = if id % 7 == 3 {
+            // a near-copy, or an exact one, of an earlier vector
+            let base = vectors[rng.below(vectors.len())].clone();
+            let eps = if id % 2 == 0 { 0.0 } else { 1e-4 };
+            base.iter().map(|x| x + eps * rng.unit()).collect()
+        } else {
+            rng.vector(d)
+        };
+        built.insert(id, &v).unwrap();
+        kept.insert(id, &v).unwrap();
+        vectors.push(v);
+    }
+    built.keep_neighbourhoods(k);
+    let same = |a: &Index, b: &Index| {
+        for id in 0..300u64 {
+            let (x, y) = (a.neighbourhood_scale(id), b.neighbourhood_scale(id));
+            assert_eq!(
+                x.map(f32::to_bits),
+                y.map(f32::to_bits),
+                "{id}: {x:?} vs {y:?}"
+            );
+        }
+    };
+    same(&built, &kept);
+    // A crowd of near-copies of one vector: removing it makes every one of
+    // them stale (more than one tile of rows to recompute).
+    let centre = vectors[10].clone();
+    for id in 300..340u64 {
+        let v: Vec<f32> = centre.iter().map(|x| x + 1e-5 * rng.unit()).collect();
+        built.insert(id, &v).unwrap();
+        kept.insert(id, &v).unwrap();
+    }
+    assert!(built.remove(10) && kept.remove(10));
+    let mut fresh = Index::new(Metric::L1, d).unwrap();
+    for id in (0..340u64).filter(|&id| id != 10) {
+        fresh.insert(id, built.get(id).unwrap()).unwrap();
+    }
+    fresh.keep_neighbourhoods(k);
+    for id in (0..340u64).filter(|&id| id != 10) {
+        let want = fresh.neighbourhood_scale(id).unwrap().to_bits();
+        assert_eq!(
+            built.neighbourhood_scale(id).unwrap().to_bits(),
+            want,
+            "{id}"
+        );
+        assert_eq!(
+            kept.neighbourhood_scale(id).unwrap().to_bits(),
+            want,
+            "{id}"
+        );
+    }
+}
