@@ -149,6 +149,7 @@ mod tests {
             ("HEATSEEK_VOCABULARY__SIGMA_RULE", "center_distance"),
             ("HEATSEEK_RANKING__QUERY_EXPANSION", "0"),
             ("HEATSEEK_RANKING__BAG_NORMALIZATION", "none"),
+            ("HEATSEEK_RANKING__NEIGHBOURHOOD", "0"),
             ("HEATSEEK_DATA", "/srv/shapes"),
             ("HEATSEEK_LOG", "debug"),
             ("PATH", "/bin"),
