@@ -156,6 +156,8 @@ fn eigen(args: &EigenArgs) -> anyhow::Result<ExitCode> {
                 "computed_below": r.computed_below,
                 "verified": r.verified,
                 "slices": r.slices,
+                "recoveries": r.recoveries,
+                "refinements": r.refinements,
                 "sigma": r.sigma,
                 "clamped_cotangents": r.clamped_cotangents,
                 "eigenvalues": eigenvalues,

@@ -345,8 +345,9 @@ pub static EIGEN_UNVERIFIED: std::sync::atomic::AtomicU64 = std::sync::atomic::A
 /// spectrum in silence.
 ///
 /// A failed or unverified solve (inertia count, residual above 1e-8 where
-/// the componentwise backward error is also above 1e-12, orthonormality)
-/// is retried on one thread with another start block, a shift farther
+/// the componentwise backward error is also above 1e-12, orthonormality;
+/// after the solver's own refinement steps, see
+/// [`heatseek_spectral::EigenOptions::max_refinements`]) is retried on one thread with another start block, a shift farther
 /// below the spectrum and twice the restarts, then, for problems of up to
 /// 3,000 unknowns, by the dense solver ([`process_loaded`] then tries the
 /// intrinsic Delaunay Laplacian). Each retry is

@@ -101,6 +101,10 @@ pub struct EigenOptions {
     /// place the inertia shift in a gap and keep the k-th pair away from
     /// the convergence frontier
     pub guard: usize,
+    /// subspace-iteration steps at most, with the single shift's factor,
+    /// when pairs miss the residual tolerance after the Krylov run (default
+    /// 2; see `solve_eigen`)
+    pub max_refinements: usize,
     /// testing hook: discard this many converged pairs (from index 1 on)
     /// after the first Krylov run, to exercise the inertia-driven recovery
     #[doc(hidden)]
@@ -121,6 +125,7 @@ impl Default for EigenOptions {
             seed: 0x005e_ed0f_4ea7,
             slices: 0,
             guard: 0,
+            max_refinements: 2,
             debug_drop_pairs: 0,
         }
     }
@@ -206,6 +211,9 @@ pub struct SolveReport {
     pub slices: usize,
     /// recoveries after an inertia mismatch
     pub recoveries: usize,
+    /// subspace-iteration refinements after pairs missed the residual
+    /// tolerance (see `solve_eigen`)
+    pub refinements: usize,
     /// sparse solves, counted per right-hand side column
     pub solves: usize,
     /// block size used
@@ -432,6 +440,8 @@ pub fn solve_eigen(
     let sqrt_m: Vec<f64> = pencil.mass.iter().map(|x| x.sqrt()).collect();
 
     let mut found: Found;
+    // The single shift's factor, kept for the refinement below.
+    let mut factor = None;
     if use_dense {
         rep.method = "dense";
         rep.factor_s = t.elapsed().as_secs_f64();
@@ -596,6 +606,7 @@ pub fn solve_eigen(
             rep.solve_s += tr.elapsed().as_secs_f64();
         }
         rep.verify_s += tv.elapsed().as_secs_f64();
+        factor = Some(chol);
     }
     if use_dense {
         let tv = Instant::now();
@@ -625,8 +636,38 @@ pub fn solve_eigen(
     // final k pairs: φ = M^{-1/2} y, verified on the original pencil
     let tv = Instant::now();
     let mut phi = Mat::<f64>::from_fn(n, k, |i, c| found.y[(i, c)] / sqrt_m[i]);
+    let mut q = check(&pencil.lower, &pencil.mass, phi.as_ref(), threads);
+    // Refinement. A Ritz pair converged to `tol` in the shift-invert
+    // operator can miss the pencil's residual tolerance by up to λ_max/λ:
+    // the operator damps exactly the high-frequency error that L amplifies,
+    // and needle triangles (a re-triangulated or CAD mesh) make λ_max huge
+    // (seen: 2–7e-8 against 1e-8 on re-triangulated 41-part models, after
+    // every retry). One step of subspace iteration with the factor already
+    // built, Y ← M^½(L − σM)⁻¹M^½ Y over all k + guard vectors, then
+    // Rayleigh–Ritz, damps an error component along eigenvector j by
+    // (λ_i − σ)/(λ_j − σ): the high ones vanish, the wanted pairs keep their
+    // accuracy. The inertia count is re-checked on the refined values.
+    // (counted in solve_s, not in verify_s)
+    let mut refine_s = 0.0;
+    if let Some(chol) = &factor {
+        while rep.refinements < opts.max_refinements && !(0..k).all(|c| q.pair_passes(c)) {
+            let tr = Instant::now();
+            let mut w = Mat::<f64>::zeros(n, found.y.ncols());
+            apply_shift_invert(found.y.as_ref(), w.as_mut(), &sqrt_m, |w| {
+                chol.solve_in_place(w, threads)
+            });
+            rep.solves += w.ncols();
+            found = rayleigh_ritz(&pencil, &sqrt_m, w, threads)?;
+            rep.refinements += 1;
+            rep.computed_below = found.lambda.iter().filter(|&&l| l < rep.tau).count();
+            phi = Mat::<f64>::from_fn(n, k, |i, c| found.y[(i, c)] / sqrt_m[i]);
+            q = check(&pencil.lower, &pencil.mass, phi.as_ref(), threads);
+            refine_s += tr.elapsed().as_secs_f64();
+        }
+        rep.solve_s += refine_s;
+    }
     drop(found);
-    let q = check(&pencil.lower, &pencil.mass, phi.as_ref(), threads);
+    drop(factor);
     // order by Rayleigh quotient (more accurate than the Ritz values)
     let mut idx: Vec<usize> = (0..k).collect();
     idx.sort_by(|&a, &b| q.rayleigh[a].total_cmp(&q.rayleigh[b]));
@@ -644,7 +685,7 @@ pub fn solve_eigen(
         .fold(0.0, f64::max);
     let pairs_pass = (0..k).all(|c| q.pair_passes(c));
     rep.orthonormality = q.orthonormality;
-    rep.verify_s += tv.elapsed().as_secs_f64();
+    rep.verify_s += tv.elapsed().as_secs_f64() - refine_s;
     rep.tau /= area_scale;
     rep.k = k;
     rep.block = block;

@@ -507,3 +507,88 @@ fn blocked_simplicial_solve_solves_the_shifted_system() {
         }
     }
 }
+
+/// An icosphere with every `every`-th face split at a point `eps` (in
+/// barycentric weight) from its first corner: two needles per split face,
+/// edges of relative length ~eps, a huge λ_max (as a re-triangulated or CAD
+/// mesh has), no T-junctions.
+fn needled_sphere(eps: f64, every: usize) -> (Vec<[f64; 3]>, Vec<[u32; 3]>) {
+    let (mut v, f) = icosphere(3);
+    jitter(&mut v, 0.01, 5);
+    let mut faces = Vec::new();
+    for (n, t) in f.iter().enumerate() {
+        if n % every != 0 {
+            faces.push(*t);
+            continue;
+        }
+        let [a, b, c] = t.map(|x| x as usize);
+        let p: [f64; 3] =
+            std::array::from_fn(|d| (1.0 - 2.0 * eps) * v[a][d] + eps * v[b][d] + eps * v[c][d]);
+        let m = v.len() as u32;
+        v.push(p);
+        let [a, b, c] = *t;
+        faces.extend([[a, b, m], [b, c, m], [c, a, m]]);
+    }
+    (v, faces)
+}
+
+#[test]
+fn needle_triangles_are_verified_after_one_refinement() {
+    // Needles (edges 1e-6 of the others) make λ_max huge: Ritz pairs
+    // converged in the shift-invert operator miss the pencil's residual
+    // tolerance by up to λ_max/λ (3.8e-5 here without refinement, as on
+    // re-triangulated real models), and one subspace-iteration step with
+    // the kept factor must bring every pair under it.
+    let (v, f) = needled_sphere(1e-6, 1);
+    let lb = LaplaceBeltrami::assemble(&v, &f, &LaplacianOptions::default()).unwrap();
+    let k = 40;
+    let opts = EigenOptions {
+        count: EigenCount::Fixed(k),
+        method: Method::Krylov,
+        ..Default::default()
+    };
+    let (_, raw) = solve_eigen(
+        &lb,
+        &EigenOptions {
+            max_refinements: 0,
+            ..opts
+        },
+    )
+    .unwrap();
+    assert!(!raw.verified && raw.residual > 1e-7, "{raw:?}");
+    let (b, r) = solve_eigen(&lb, &opts).unwrap();
+    assert_eq!(r.refinements, 1, "{r:?}");
+    assert_quality(&r);
+    assert!(r.residual < 1e-9, "{r:?}");
+    // The same eigenvalues from another start block and shift (the dense
+    // solver is no reference here: on M^-1/2 L M^-1/2 with masses 12 orders
+    // apart it loses λ_0 = 0 in rounding).
+    let (c, r2) = solve_eigen(
+        &lb,
+        &EigenOptions {
+            seed: opts.seed.wrapping_add(99),
+            shift: heatseek_spectral::Shift::Fixed(-5.0),
+            ..opts
+        },
+    )
+    .unwrap();
+    assert!(r2.verified, "{r2:?}");
+    // Rounding in L, whose needles' weights are ~1e7, limits them to about
+    // 1e-9 (λ_0 = 0 comes out near 1e-9: compared on the scale of λ_1).
+    for i in 0..k {
+        let scale = c.eigenvalues[i].abs().max(c.eigenvalues[1]);
+        assert!(
+            (b.eigenvalues[i] - c.eigenvalues[i]).abs() <= 1e-8 * scale,
+            "λ_{i}: {} vs {}",
+            b.eigenvalues[i],
+            c.eigenvalues[i]
+        );
+    }
+    // A mesh without needles needs no refinement.
+    let (mut v, f) = icosphere(3);
+    jitter(&mut v, 0.01, 5);
+    let lb = LaplaceBeltrami::assemble(&v, &f, &LaplacianOptions::default()).unwrap();
+    let (_, r) = solve_eigen(&lb, &opts).unwrap();
+    assert!(r.verified);
+    assert_eq!(r.refinements, 0, "{r:?}");
+}
