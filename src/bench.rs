@@ -53,6 +53,13 @@ pub struct EigenArgs {
     /// Spectrum slices (0: automatic).
     #[arg(long, default_value_t = 0)]
     slices: usize,
+    /// Ritz convergence tolerance (default: the solver's, 1e-11).
+    #[arg(long)]
+    tol: Option<f64>,
+    /// Refinement steps at most after the Krylov run (default: the
+    /// solver's, 2).
+    #[arg(long)]
+    max_refinements: Option<usize>,
     /// Repetitions per mesh (the median is reported).
     #[arg(long, default_value_t = 1)]
     repeat: usize,
@@ -91,6 +98,10 @@ fn eigen(args: &EigenArgs) -> anyhow::Result<ExitCode> {
         block: args.block,
         max_basis: args.max_basis,
         slices: args.slices,
+        tol: args.tol.unwrap_or(EigenOptions::default().tol),
+        max_refinements: args
+            .max_refinements
+            .unwrap_or(EigenOptions::default().max_refinements),
         ..EigenOptions::default()
     };
     if !args.json {
