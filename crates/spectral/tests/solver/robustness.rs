@@ -561,8 +561,8 @@ fn needle_triangles_are_verified_after_one_refinement() {
     assert_quality(&r);
     assert!(r.residual < 1e-9, "{r:?}");
     // The same eigenvalues from another start block and shift (the dense
-    // solver is no reference here: on M^-1/2 L M^-1/2 with masses 12 orders
-    // apart it loses λ_0 = 0 in rounding).
+    // solver is no reference here: with the needles' cotangent weights near
+    // 1e7 its M^-1/2 L M^-1/2 loses λ_0 = 0 in rounding, giving 1.99).
     let (c, r2) = solve_eigen(
         &lb,
         &EigenOptions {
