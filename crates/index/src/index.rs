@@ -359,13 +359,22 @@ impl Index {
             return Ok(None);
         };
         let hits = self.search(query, k + 1, Filter::All)?;
+        Ok(self.neighbourhood_scale_of_hits(&hits, exclude))
+    }
+
+    /// r_q from `hits`, the head of a search of the query over every row
+    /// (`Filter::All`) holding at least k + 1 hits or every row: the value
+    /// of [`Index::query_neighbourhood_scale`] without its scan. None
+    /// without neighbourhoods.
+    pub fn neighbourhood_scale_of_hits(&self, hits: &[Hit], exclude: Option<u64>) -> Option<f32> {
+        let k = self.neighbourhood_k()?;
         let list: Vec<f32> = hits
             .iter()
             .filter(|h| Some(h.id) != exclude)
             .take(k)
             .map(|h| h.distance)
             .collect();
-        Ok(Some(neighbourhood::mean(&list)))
+        Some(neighbourhood::mean(&list))
     }
 
     /// distances  #N of `vector` to every row, in row order (the search

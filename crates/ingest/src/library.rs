@@ -860,13 +860,35 @@ impl Library {
         let want = k
             .saturating_add(exclude.is_some() as usize)
             .min(index.len());
+        let excluded = exclude.is_some() as usize;
+        // Neighbourhood scaling (`[ranking] neighbourhood`) applies with a
+        // vocabulary method and kept scales; r_max, the largest r_x, bounds
+        // how far a scaled top k can reach into the unscaled order.
+        let r_max = match (method.needs_vocabulary(), index.max_neighbourhood_scale()) {
+            (true, Some(r_max)) if k > 0 => Some(r_max),
+            _ => None,
+        };
+        let r_k = index.neighbourhood_k().unwrap_or(0);
+        // One scan of the query serves the first pool of the direct list,
+        // the expansion's neighbours and r_q (its k nearest over the whole
+        // library, its own row left out), as far as its length allows.
+        let pool = crate::ranking::first_pool(want, index.len(), r_max.is_some());
+        let head_len = pool
+            .max(expansion.saturating_add(excluded))
+            .max(if r_max.is_some() && filter == Filter::All {
+                r_k.saturating_add(1)
+            } else {
+                0
+            })
+            .min(index.len());
+        let head = if k > 0 {
+            index.search_with(vector, head_len, filter, &SearchParams::default())?
+        } else {
+            Vec::new()
+        };
         let expanded;
         let expanded_vector = if expansion > 0 && k > 0 {
-            let want = expansion
-                .saturating_add(exclude.is_some() as usize)
-                .min(index.len());
-            let first = index.search_with(vector, want, filter, &SearchParams::default())?;
-            let neighbours: Vec<&[f32]> = first
+            let neighbours: Vec<&[f32]> = head
                 .iter()
                 .filter(|h| Some(h.id) != exclude)
                 .take(expansion)
@@ -877,14 +899,16 @@ impl Library {
         } else {
             None
         };
-        // Neighbourhood scaling (`[ranking] neighbourhood`): r_q of the query
-        // (its own row left out) and the largest r_x, which bounds how far a
-        // scaled top k can reach into the unscaled order.
-        let scales = match (method.needs_vocabulary(), index.max_neighbourhood_scale()) {
-            (true, Some(r_max)) if k > 0 => index
-                .query_neighbourhood_scale(vector, exclude)?
-                .map(|r_q| (r_q, r_max)),
-            _ => None,
+        let scales = match r_max {
+            Some(r_max) => {
+                let r_q = if filter == Filter::All {
+                    index.neighbourhood_scale_of_hits(&head, exclude)
+                } else {
+                    index.query_neighbourhood_scale(vector, exclude)?
+                };
+                r_q.map(|r_q| (r_q, r_max))
+            }
+            None => None,
         };
         // With expansion a shape's distance is the smaller of its distances
         // to the query and to the expanded query: expansion pulls in the
@@ -901,7 +925,11 @@ impl Library {
             index.len(),
             scales,
             |pool| {
-                let direct = index.search_with(vector, pool, filter, &SearchParams::default())?;
+                let direct = if pool <= head.len() {
+                    head[..pool].to_vec()
+                } else {
+                    index.search_with(vector, pool, filter, &SearchParams::default())?
+                };
                 let mut lists = vec![direct];
                 if let Some(v) = expanded_vector {
                     lists.push(index.search_with(v, pool, filter, &SearchParams::default())?);

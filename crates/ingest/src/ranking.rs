@@ -127,6 +127,15 @@ pub fn scaled_distance(d: f32, r_query: f32, r_shape: f32) -> f32 {
     (d as f64 / (r_query.max(r_shape) as f64).max(1e-20)) as f32
 }
 
+/// The pool of [`merged_top`]'s first call of `lists`.
+pub(crate) fn first_pool(want: usize, len: usize, scaled: bool) -> usize {
+    if scaled {
+        want.saturating_mul(4).max(64).min(len)
+    } else {
+        want
+    }
+}
+
 /// The top `want` of a library of `len` shapes by the smaller of a shape's
 /// distances in `lists(pool)` (each the top `pool` of one query vector, the
 /// query and its expansion), divided per [`scaled_distance`] by
@@ -143,10 +152,7 @@ pub(crate) fn merged_top<E>(
     mut lists: impl FnMut(usize) -> Result<Vec<Vec<heatseek_index::Hit>>, E>,
     scale_of: impl Fn(u64) -> Option<f32>,
 ) -> Result<Vec<(u64, f32)>, E> {
-    let mut pool = match scales {
-        None => want,
-        Some(_) => want.saturating_mul(4).max(64).min(len),
-    };
+    let mut pool = first_pool(want, len, scales.is_some());
     loop {
         let lists = lists(pool)?;
         // The smallest unscaled distance a shape outside every list can
