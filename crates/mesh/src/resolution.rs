@@ -162,6 +162,11 @@ pub fn working_mesh_of(
     for p in work.vertices.iter_mut() {
         *p = frame.to_model(*p);
     }
+    if det3(frame.axes) < 0.0 {
+        for f in work.faces.iter_mut() {
+            f.swap(1, 2);
+        }
+    }
     report.vertices_after = work.vertices.len();
     report.faces_after = work.faces.len();
     report.components_after = connected_components(work.vertices.len(), &work.faces).1;
@@ -257,6 +262,34 @@ fn canonical_frame(mesh: &Mesh, order: bool) -> (Mesh, Frame) {
             *e = e.map(|x| -x);
         }
     }
+    // A third moment that vanishes to rounding (a mirror-symmetric area
+    // distribution) leaves its axis's sign to noise, and two equal moments
+    // (a body of revolution, a regular prism) leave their pair of axes to
+    // the eigensolver: a copy would get another frame, another vertex
+    // order and another simplification. Small models get a frame of their
+    // own instead; above the limit, the noise decides.
+    if mesh.faces.len() <= SYMMETRIC_FRAME_MAX_FACES {
+        // rounding of a float file moves a third moment by about 1e-8 of
+        // area × rms³, six-digit text by about 1e-6
+        let tiny = 1e-5 * area * rms.powi(3);
+        let mut undecided: Vec<usize> = (0..3).filter(|&k| skew[k].abs() <= tiny).collect();
+        if let Some(unique) = degenerate_pair(vals) {
+            if let Some((fixed, second)) = symmetric_plane_axes(mesh, &areas, c, axes, unique) {
+                axes = fixed;
+                // the plane's first axis is fixed by its angle, its second
+                // is u × that axis: it follows u's sign
+                let u_undecided = undecided.contains(&unique);
+                undecided.clear();
+                if u_undecided {
+                    undecided.extend([unique, second]);
+                }
+            }
+        }
+        if !undecided.is_empty() {
+            axes = least_of_flips(mesh, c, rms, axes, &undecided);
+        }
+    }
+    let mirrored = det3(axes) < 0.0;
     let vertices = v
         .iter()
         .map(|p| {
@@ -269,13 +302,209 @@ fn canonical_frame(mesh: &Mesh, order: bool) -> (Mesh, Frame) {
         axes,
         scale: rms,
     };
-    (
-        sorted(Mesh {
-            vertices,
-            faces: mesh.faces.clone(),
-        }),
-        frame,
-    )
+    // a mirroring frame (an axis's sign chosen by its third moment) would
+    // reverse every triangle's winding in the canonical mesh: keep it as
+    // the model's, so that a mirror-symmetric model and its rotated copy
+    // give simplification the same oriented triangles
+    let faces = if mirrored {
+        mesh.faces.iter().map(|f| [f[0], f[2], f[1]]).collect()
+    } else {
+        mesh.faces.clone()
+    };
+    (sorted(Mesh { vertices, faces }), frame)
+}
+
+/// Above this many faces a symmetric model's frame is left to rounding
+/// (its search costs a few hundred harmonics per face and up to eight
+/// sorts of the vertices; the models it serves are small CAD and generated
+/// parts, and a larger one is clustered onto a grid anyway).
+const SYMMETRIC_FRAME_MAX_FACES: usize = 400_000;
+
+/// Highest angular harmonic searched: regular n-gons up to 256 sides.
+const SYMMETRIC_PLANE_MAX_HARMONIC: usize = 256;
+
+/// The index of the one moment that differs from the two others when two
+/// of the three (sorted descending) agree to 1e-4 of the largest, so that
+/// the rounding of a float file (1e-8) or of six-digit text (1e-6) would
+/// turn their axes; None when all three are distinct or all three agree
+/// (no axis to measure angles about).
+fn degenerate_pair(vals: [f64; 3]) -> Option<usize> {
+    let tol = 1e-4 * vals[0].abs();
+    let close01 = (vals[0] - vals[1]).abs() <= tol;
+    let close12 = (vals[1] - vals[2]).abs() <= tol;
+    match (close01, close12) {
+        (true, false) => Some(2),
+        (false, true) => Some(0),
+        _ => None,
+    }
+}
+
+/// Fixes the two axes of a degenerate plane by the shape's own angular
+/// structure: about the unique axis u, the first angular harmonic
+/// c_m = Σ_faces area · r · e^{i m θ} (θ the centroid's angle in the
+/// plane, r its distance from the axis) that is not zero to rounding gives
+/// the angle arg(c_m)/m, defined up to a turn of 2π/m, which for a shape
+/// whose lower harmonics vanish is (to rounding) a symmetry of it. Inputs:
+/// the mesh, its face areas, its area centroid `c`, the principal axes
+/// (rows, `unique` the index of u). Output: the axes with the plane's two
+/// rotated to that angle (right-handed about u) and the index of the
+/// plane's second axis (u × the first), or None when every
+/// harmonic up to [`SYMMETRIC_PLANE_MAX_HARMONIC`] vanishes (a fine body of
+/// revolution: any angle is as good).
+fn symmetric_plane_axes(
+    mesh: &Mesh,
+    areas: &[f64],
+    c: [f64; 3],
+    axes: [[f64; 3]; 3],
+    unique: usize,
+) -> Option<([[f64; 3]; 3], usize)> {
+    let u = axes[unique];
+    let (i, j) = match unique {
+        0 => (1, 2),
+        1 => (0, 2),
+        _ => (0, 1),
+    };
+    let a = axes[i];
+    let b = cross(u, a);
+    let v = &mesh.vertices;
+    // per face: its weight and e^{iθ}, then the harmonics by powers
+    let mut unit: Vec<(f64, [f64; 2])> = Vec::with_capacity(mesh.faces.len());
+    let mut total = 0.0;
+    for (f, &w) in mesh.faces.iter().zip(areas) {
+        let m = sub(
+            [0, 1, 2]
+                .map(|k| (v[f[0] as usize][k] + v[f[1] as usize][k] + v[f[2] as usize][k]) / 3.0),
+            c,
+        );
+        let (x, y) = (dot(m, a), dot(m, b));
+        let r = x.hypot(y);
+        if w > 0.0 && r > 0.0 {
+            unit.push((w * r, [x / r, y / r]));
+            total += w * r;
+        }
+    }
+    if !(total > 0.0) {
+        return None;
+    }
+    let mut power: Vec<[f64; 2]> = vec![[1.0, 0.0]; unit.len()];
+    for m in 1..=SYMMETRIC_PLANE_MAX_HARMONIC {
+        let (mut re, mut im) = (0.0, 0.0);
+        for ((w, e), p) in unit.iter().zip(power.iter_mut()) {
+            *p = [p[0] * e[0] - p[1] * e[1], p[0] * e[1] + p[1] * e[0]];
+            re += w * p[0];
+            im += w * p[1];
+        }
+        // rounding leaves about 1e-15 of the total in a vanishing harmonic,
+        // a float file about 1e-8, six-digit text about 1e-6
+        if re.hypot(im) > 1e-4 * total {
+            let phi = im.atan2(re) / m as f64;
+            let (cs, sn) = (phi.cos(), phi.sin());
+            let a2 = [0, 1, 2].map(|k| cs * a[k] + sn * b[k]);
+            let mut out = axes;
+            out[i] = a2;
+            out[j] = cross(u, a2);
+            return Some((out, j));
+        }
+    }
+    None
+}
+
+/// Of the frames that flip the signs of some of the axes `flips` (rows of
+/// `axes`), the one whose canonical mesh comes first: its vertices' grouped
+/// coordinates ([`coordinate_groups`], so that rounding noise does not
+/// decide), sorted, then its triangles in that numbering, sorted. A choice
+/// made by the shape itself: two flips that give the same mesh are, to
+/// rounding, a symmetry of the mesh, and either serves. Inputs: the mesh
+/// (V #V by 3, F #F by 3), the centre and scale of the frame.
+fn least_of_flips(
+    mesh: &Mesh,
+    c: [f64; 3],
+    rms: f64,
+    axes: [[f64; 3]; 3],
+    flips: &[usize],
+) -> [[f64; 3]; 3] {
+    type Form = (Vec<[i64; 3]>, Vec<[u32; 3]>);
+    let mut best: Option<(Form, [[f64; 3]; 3])> = None;
+    for mask in 0u32..(1 << flips.len()) {
+        let mut a = axes;
+        for (bit, &k) in flips.iter().enumerate() {
+            if mask >> bit & 1 == 1 {
+                a[k] = a[k].map(|x| -x);
+            }
+        }
+        let form = canonical_form(mesh, c, rms, a);
+        if best.as_ref().is_none_or(|(b, _)| form < *b) {
+            best = Some((form, a));
+        }
+    }
+    best.map_or(axes, |(_, a)| a)
+}
+
+/// The mesh in the frame (`axes` rows, centre `c`, scale `rms`) as sorted
+/// vertex keys (grouped coordinates in grid units) and sorted triangles
+/// over that order (winding reversed for a mirroring frame, as
+/// [`canonical_frame`] stores it).
+fn canonical_form(
+    mesh: &Mesh,
+    c: [f64; 3],
+    rms: f64,
+    axes: [[f64; 3]; 3],
+) -> (Vec<[i64; 3]>, Vec<[u32; 3]>) {
+    let q: Vec<[f64; 3]> = mesh
+        .vertices
+        .iter()
+        .map(|p| {
+            let d = sub(*p, c);
+            [0, 1, 2].map(|k| dot(d, axes[k]) / rms)
+        })
+        .collect();
+    let diag = diagonal(&q);
+    let grid = group_grid(diag);
+    let per_axis = [0, 1, 2].map(|k| {
+        let (rank, values) = coordinate_groups(&q, k, diag);
+        rank.into_iter()
+            .map(|g| {
+                if grid > 0.0 {
+                    (values[g as usize] / grid).round() as i64
+                } else {
+                    g as i64
+                }
+            })
+            .collect::<Vec<i64>>()
+    });
+    let n = q.len();
+    let mut keyed: Vec<([i64; 3], u32)> = (0..n)
+        .map(|i| ([per_axis[0][i], per_axis[1][i], per_axis[2][i]], i as u32))
+        .collect();
+    keyed.sort_unstable();
+    let mut rank = vec![0u32; n];
+    for (r, &(_, i)) in keyed.iter().enumerate() {
+        rank[i as usize] = r as u32;
+    }
+    let mirrored = det3(axes) < 0.0;
+    let mut faces: Vec<[u32; 3]> = mesh
+        .faces
+        .iter()
+        .map(|f| {
+            let g = if mirrored { [f[0], f[2], f[1]] } else { *f }.map(|i| rank[i as usize]);
+            let m = (0..3).min_by_key(|&k| g[k]).unwrap_or(0);
+            [g[m], g[(m + 1) % 3], g[(m + 2) % 3]]
+        })
+        .collect();
+    faces.sort_unstable();
+    (keyed.into_iter().map(|(k, _)| k).collect(), faces)
+}
+
+fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+fn det3(m: [[f64; 3]; 3]) -> f64 {
+    dot(m[0], cross(m[1], m[2]))
 }
 
 /// The canonical frame of a model: canonical q = axes · (p − centre) / scale.
@@ -298,20 +527,25 @@ impl Frame {
     }
 }
 
-/// Vertices sorted by their coordinates (rounded to 1e-9, so that rounding
-/// noise does not reorder them), faces by their sorted vertex triples (each
-/// face rotated to start at its smallest index, keeping its orientation).
+/// Vertices sorted by their coordinates, faces by their sorted vertex
+/// triples (each face rotated to start at its smallest index, keeping its
+/// orientation).
+///
+/// Each coordinate is compared by its [`coordinate_groups`] rank, not by
+/// its value: a ring of a body of revolution has one height, but read from
+/// a float file or rotated its vertices' heights differ in the last bits,
+/// and sorting by those bits would scramble the ring's order (and with it
+/// the simplification) differently in every copy.
 fn canonical_order(mesh: Mesh) -> Mesh {
     let n = mesh.vertices.len();
-    let keys: Vec<[i64; 3]> = mesh
-        .vertices
-        .iter()
-        .map(|p| p.map(|x| (x * 1e9).round() as i64))
-        .collect();
+    let diag = diagonal(&mesh.vertices);
+    let groups = [0, 1, 2].map(|k| coordinate_groups(&mesh.vertices, k, diag).0);
     // the keys sit in the sorted array (not behind an index), so the sort
     // walks memory in order; exact coordinates only break rare key ties
-    let mut keyed: Vec<([i64; 3], u32)> = (0..n as u32).map(|i| (keys[i as usize], i)).collect();
-    drop(keys);
+    let mut keyed: Vec<([u32; 3], u32)> = (0..n)
+        .map(|i| ([groups[0][i], groups[1][i], groups[2][i]], i as u32))
+        .collect();
+    drop(groups);
     keyed.sort_unstable_by(|a, b| {
         a.0.cmp(&b.0)
             .then_with(|| {
@@ -721,14 +955,92 @@ pub fn simplify(mesh: &Mesh, max_vertices: usize) -> (Mesh, Simplified) {
     collapse(mesh, max_vertices)
 }
 
+/// Coordinates closer than this fraction of the bounding-box diagonal
+/// (chained) are one group: far above the rounding of a float file (6e-8
+/// of a coordinate) and far below the spacing of distinct vertices.
+const GROUP_TOLERANCE: f64 = 1e-6;
+
+/// Group values are snapped to multiples of 2^-17 of the power of two
+/// next above the diagonal: a power of two, so that the snapped values,
+/// less a centre on the same grid, are exact in f32 and rounding noise in
+/// the diagonal cannot move them.
+const GROUP_GRID_BITS: i32 = 17;
+
+fn group_grid(diag: f64) -> f64 {
+    if diag > 0.0 && diag.is_finite() {
+        2f64.powi(diag.log2().ceil() as i32 - GROUP_GRID_BITS)
+    } else {
+        0.0
+    }
+}
+
+/// The coordinate `k` of every vertex, grouped: values sorted, a new group
+/// wherever two consecutive values are more than [`GROUP_TOLERANCE`] ×
+/// `diag` apart. Output: each vertex's group rank (#V), and each group's
+/// value (its mean snapped to the grid of [`group_grid`]), the same
+/// for every vertex of the group. Coordinates that agree in exact
+/// arithmetic (a ring's height, a mirror pair's distance from the plane)
+/// get one group and one value even after rounding, so that they stay tied
+/// where the simplification compares them.
+fn coordinate_groups(vertices: &[[f64; 3]], k: usize, diag: f64) -> (Vec<u32>, Vec<f64>) {
+    let n = vertices.len();
+    let mut order: Vec<(f64, u32)> = (0..n).map(|i| (vertices[i][k], i as u32)).collect();
+    order.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    let tol = GROUP_TOLERANCE * diag;
+    let grid = group_grid(diag);
+    let mut rank = vec![0u32; n];
+    let mut values = Vec::new();
+    let (mut start, mut g) = (0usize, 0u32);
+    for i in 0..n {
+        if i > 0 && !(order[i].0 - order[i - 1].0 <= tol) {
+            values.push(group_value(&order[start..i], grid));
+            start = i;
+            g += 1;
+        }
+        rank[order[i].1 as usize] = g;
+    }
+    if n > 0 {
+        values.push(group_value(&order[start..], grid));
+    }
+    (rank, values)
+}
+
+fn group_value(members: &[(f64, u32)], grid: f64) -> f64 {
+    let mean = members.iter().map(|m| m.0).sum::<f64>() / members.len() as f64;
+    if grid > 0.0 {
+        (mean / grid).round() * grid
+    } else {
+        mean
+    }
+}
+
 /// Positions as meshoptimizer reads them: f32, relative to the bounding
-/// box's centre (so that models far from the origin lose no precision).
+/// box's centre (so that models far from the origin lose no precision),
+/// each coordinate its [`coordinate_groups`] value. The simplification
+/// breaks ties between equal collapse errors by vertex order; rounding
+/// noise in the positions would break them instead, differently in each
+/// copy of a symmetric model. Only its choices of collapses read these:
+/// the working mesh keeps the exact vertices.
 fn f32_positions(vertices: &[[f64; 3]]) -> Vec<[f32; 3]> {
     let (lo, hi) = bounding_box(vertices).unwrap_or(([0.0; 3], [0.0; 3]));
-    let c = [0, 1, 2].map(|k| 0.5 * (lo[k] + hi[k]));
-    vertices
-        .iter()
-        .map(|p| [0, 1, 2].map(|k| (p[k] - c[k]) as f32))
+    let diag = diagonal(vertices);
+    let grid = group_grid(diag);
+    let c = [0, 1, 2].map(|k| {
+        let c = 0.5 * (lo[k] + hi[k]);
+        if grid > 0.0 {
+            (c / grid).round() * grid
+        } else {
+            c
+        }
+    });
+    let snapped = [0, 1, 2].map(|k| {
+        let (rank, values) = coordinate_groups(vertices, k, diag);
+        rank.into_iter()
+            .map(|g| values[g as usize])
+            .collect::<Vec<f64>>()
+    });
+    (0..vertices.len())
+        .map(|i| [0, 1, 2].map(|k| (snapped[k][i] - c[k]) as f32))
         .collect()
 }
 
@@ -1151,42 +1463,104 @@ mod tests {
         m
     }
 
+    /// The largest relative change of an edge's length from `a` (scaled by
+    /// `scale`) to `b`, two meshes of the same triangles.
+    fn edge_length_change(a: &Mesh, b: &Mesh, scale: f64) -> f64 {
+        a.faces
+            .iter()
+            .flat_map(|f| [(f[0], f[1]), (f[1], f[2]), (f[2], f[0])])
+            .map(|(i, j)| {
+                let la = dist2(a.vertices[i as usize], a.vertices[j as usize]).sqrt();
+                let lb = dist2(b.vertices[i as usize], b.vertices[j as usize]).sqrt();
+                (scale * la - lb).abs() / lb
+            })
+            .fold(0.0, f64::max)
+    }
+
     #[test]
     fn a_moved_rescaled_renumbered_copy_gets_the_same_working_mesh() {
-        for sub in [3, 6] {
-            // 642 vertices (refined) and 40,962 (simplified)
-            let m = blob(sub);
-            let r = shapes::rotation([0.3, -1.0, 0.5], 2.1);
-            let mut copy = shapes::transformed(&m, r, 37.5, [1e3, -250.0, 42.0]);
+        // 642 vertices (refined) and 40,962 (simplified); a capsule (5k
+        // vertices, simplified), whose two equal moments leave its frame
+        // to its angular harmonics, and the capsule bent, mirror-symmetric
+        // (one axis's third moment zero to rounding)
+        let capsule = shapes::capsule(0.35, 2.4, 3);
+        let cases = [
+            ("blob 3", blob(3)),
+            ("blob 6", blob(6)),
+            ("capsule", capsule.clone()),
+            ("bent capsule", shapes::bent(&capsule, 1.6)),
+        ];
+        let r = shapes::rotation([0.3, -1.0, 0.5], 2.1);
+        for (name, m) in cases {
+            let mut moved = shapes::transformed(&m, r, 37.5, [1e3, -250.0, 42.0]);
             // renumber vertices (reversed) and faces (rotated corners, shuffled)
-            let n = copy.vertices.len() as u32;
-            copy.vertices.reverse();
-            for f in copy.faces.iter_mut() {
+            let n = moved.vertices.len() as u32;
+            moved.vertices.reverse();
+            for f in moved.faces.iter_mut() {
                 *f = [n - 1 - f[1], n - 1 - f[2], n - 1 - f[0]];
             }
-            copy.faces.reverse();
-            copy.faces.swap(0, 7);
+            moved.faces.reverse();
+            moved.faces.swap(0, 7);
+            // read from a float file: every coordinate rounded to f32
+            let float = Mesh {
+                vertices: m
+                    .vertices
+                    .iter()
+                    .map(|p| p.map(|x| x as f32 as f64))
+                    .collect(),
+                faces: m.faces.clone(),
+            };
             let opts = ResolutionOptions::default();
             let (a, ra) = working_mesh(&m, &opts);
-            let (b, rb) = working_mesh(&copy, &opts);
             assert_ne!(ra.action, "none");
-            assert_eq!(ra.vertices_after, rb.vertices_after);
-            assert_eq!(a.faces, b.faces, "subdivision {sub}: same triangles");
-            // b is a in the copy's coordinates
-            let a_moved = shapes::transformed(&a, r, 37.5, [1e3, -250.0, 42.0]);
-            let worst = a_moved
-                .vertices
-                .iter()
-                .zip(&b.vertices)
-                .map(|(p, q)| dist2(*p, *q).sqrt())
-                .fold(0.0, f64::max);
-            assert!(
-                worst < 1e-9,
-                "subdivision {sub}: positions differ by {worst:e}"
-            );
+            // the moved copy: the same triangles, every edge 37.5 times as
+            // long
+            let (b, rb) = working_mesh(&moved, &opts);
+            assert_eq!(ra.vertices_after, rb.vertices_after, "{name}");
+            let same = a.faces.iter().zip(&b.faces).filter(|(x, y)| x == y).count();
+            assert_eq!(same, a.faces.len(), "{name}: same triangles");
+            let worst = edge_length_change(&a, &b, 37.5);
+            assert!(worst < 1e-9, "{name}: edge lengths differ by {worst:e}");
+            // the float copy: rounding (6e-8 of a coordinate) may still turn
+            // a few collapses of a dense asymmetric model (93% of the blob's
+            // 3,800 working vertices are the same; 14% before coordinates
+            // were grouped), but ties of a symmetric one stay tied
+            let (b, rb) = working_mesh(&float, &opts);
+            assert_eq!(ra.vertices_after, rb.vertices_after, "{name} f32");
+            if name == "blob 6" {
+                let d = diagonal(&a.vertices);
+                let kept = b
+                    .vertices
+                    .iter()
+                    .filter(|q| a.vertices.iter().any(|p| dist2(*p, **q).sqrt() < 1e-6 * d))
+                    .count();
+                assert!(
+                    kept as f64 >= 0.9 * b.vertices.len() as f64,
+                    "{name} f32: {kept} of {} working vertices kept",
+                    b.vertices.len()
+                );
+            } else {
+                assert_eq!(a.faces, b.faces, "{name} f32: same triangles");
+                let worst = edge_length_change(&a, &b, 1.0);
+                assert!(worst < 1e-4, "{name} f32: edge lengths differ by {worst:e}");
+            }
+            // an asymmetric shape has one frame: the moved copy's working
+            // mesh is the working mesh moved (a symmetric one's may be
+            // turned by one of its symmetries)
+            if name.starts_with("blob") {
+                let (b, _) = working_mesh(&moved, &opts);
+                let a_moved = shapes::transformed(&a, r, 37.5, [1e3, -250.0, 42.0]);
+                let worst = a_moved
+                    .vertices
+                    .iter()
+                    .zip(&b.vertices)
+                    .map(|(p, q)| dist2(*p, *q).sqrt())
+                    .fold(0.0, f64::max);
+                assert!(worst < 1e-9, "{name}: positions differ by {worst:e}");
+            }
             // and the working mesh lies on the model: its vertices are
             // original vertices or midpoints of its edges' subdivisions
-            if sub == 6 {
+            if name == "blob 6" {
                 let original: std::collections::HashSet<[i64; 3]> = m
                     .vertices
                     .iter()

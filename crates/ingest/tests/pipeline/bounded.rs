@@ -4,7 +4,7 @@
 //!
 //! - a rigidly moved, rescaled, renumbered or re-encoded copy of a stored
 //!   shape comes back first, at a distance at most 1% of the next shape's
-//!   for every method (20% for simplified symmetric models, see below);
+//!   for every method;
 //! - a shape cut into 5–50 pieces along random seams, the pieces moved
 //!   apart by 1e-4 of the diagonal, finds its unbroken shape among the top
 //!   3, and cut shapes do not find each other by their number of pieces.
@@ -216,18 +216,7 @@ fn a_moved_rescaled_renumbered_or_converted_copy_is_found_first() {
             let all = [Method::Ssbof, Method::Bof, Method::Shapedna];
             for (method, top) in search(&library, bytes, file, &all) {
                 let ratio = top[0].1 / top[1].1;
-                // The capsules (5k–6k vertices, rotation- and
-                // mirror-symmetric) are simplified to the working
-                // resolution, and quadric simplification breaks its ties by
-                // vertex order, which their ambiguous principal frame does
-                // not fix: their copies come first, at 1–12% of the next
-                // distance (see the note of the bounded-cost issue).
-                let bound = if name.starts_with("capsule") {
-                    0.2
-                } else {
-                    0.01
-                };
-                if top[0].0 != ids[i] || ratio.is_nan() || ratio > bound {
+                if top[0].0 != ids[i] || ratio.is_nan() || ratio > 0.01 {
                     failures.push(format!("{name} {what} {method:?}: {top:?}"));
                 }
             }
