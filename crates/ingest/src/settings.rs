@@ -22,7 +22,11 @@ use crate::PipelineParams;
 /// of settings. Raised by every change to the loading, repair, working
 /// resolution, Laplacian or descriptors that changes stored vectors, so
 /// that stores made before it are reported as computed differently.
-pub const PIPELINE_REVISION: u32 = 1;
+///
+/// 2: symmetric models get a frame of their own, and the simplification
+/// reads grouped coordinates (`heatseek_mesh::resolution`), so most
+/// simplified working meshes changed.
+pub const PIPELINE_REVISION: u32 = 2;
 
 /// The settings that determine a shape's stored vectors, with
 /// [`PIPELINE_REVISION`].

@@ -412,10 +412,11 @@ fn symmetric_plane_axes(
 /// Of the frames that flip the signs of some of the axes `flips` (rows of
 /// `axes`), the one whose canonical mesh comes first: its vertices' grouped
 /// coordinates ([`coordinate_groups`], so that rounding noise does not
-/// decide), sorted, then its triangles in that numbering, sorted. A choice
-/// made by the shape itself: two flips that give the same mesh are, to
-/// rounding, a symmetry of the mesh, and either serves. Inputs: the mesh
-/// (V #V by 3, F #F by 3), the centre and scale of the frame.
+/// decide), sorted, then (among frames whose vertices tie) its triangles
+/// in that numbering, sorted. A choice made by the shape itself: two flips
+/// that give the same mesh are, to rounding, a symmetry of the mesh, and
+/// either serves. Inputs: the mesh (V #V by 3, F #F by 3), the centre and
+/// scale of the frame.
 fn least_of_flips(
     mesh: &Mesh,
     c: [f64; 3],
@@ -423,33 +424,6 @@ fn least_of_flips(
     axes: [[f64; 3]; 3],
     flips: &[usize],
 ) -> [[f64; 3]; 3] {
-    type Form = (Vec<[i64; 3]>, Vec<[u32; 3]>);
-    let mut best: Option<(Form, [[f64; 3]; 3])> = None;
-    for mask in 0u32..(1 << flips.len()) {
-        let mut a = axes;
-        for (bit, &k) in flips.iter().enumerate() {
-            if mask >> bit & 1 == 1 {
-                a[k] = a[k].map(|x| -x);
-            }
-        }
-        let form = canonical_form(mesh, c, rms, a);
-        if best.as_ref().is_none_or(|(b, _)| form < *b) {
-            best = Some((form, a));
-        }
-    }
-    best.map_or(axes, |(_, a)| a)
-}
-
-/// The mesh in the frame (`axes` rows, centre `c`, scale `rms`) as sorted
-/// vertex keys (grouped coordinates in grid units) and sorted triangles
-/// over that order (winding reversed for a mirroring frame, as
-/// [`canonical_frame`] stores it).
-fn canonical_form(
-    mesh: &Mesh,
-    c: [f64; 3],
-    rms: f64,
-    axes: [[f64; 3]; 3],
-) -> (Vec<[i64; 3]>, Vec<[u32; 3]>) {
     let q: Vec<[f64; 3]> = mesh
         .vertices
         .iter()
@@ -458,9 +432,12 @@ fn canonical_form(
             [0, 1, 2].map(|k| dot(d, axes[k]) / rms)
         })
         .collect();
+    // each axis's grouped coordinate in grid units, once: a flip negates
+    // it (the snapping rounds half away from zero, so -x snaps to minus
+    // what x snaps to)
     let diag = diagonal(&q);
     let grid = group_grid(diag);
-    let per_axis = [0, 1, 2].map(|k| {
+    let units = [0, 1, 2].map(|k| {
         let (rank, values) = coordinate_groups(&q, k, diag);
         rank.into_iter()
             .map(|g| {
@@ -472,18 +449,65 @@ fn canonical_form(
             })
             .collect::<Vec<i64>>()
     });
-    let n = q.len();
-    let mut keyed: Vec<([i64; 3], u32)> = (0..n)
-        .map(|i| ([per_axis[0][i], per_axis[1][i], per_axis[2][i]], i as u32))
+    drop(q);
+    let n = mesh.vertices.len();
+    let candidates: Vec<[[f64; 3]; 3]> = (0u32..(1 << flips.len()))
+        .map(|mask| {
+            let mut a = axes;
+            for (bit, &k) in flips.iter().enumerate() {
+                if mask >> bit & 1 == 1 {
+                    a[k] = a[k].map(|x| -x);
+                }
+            }
+            a
+        })
         .collect();
-    keyed.sort_unstable();
-    let mut rank = vec![0u32; n];
-    for (r, &(_, i)) in keyed.iter().enumerate() {
-        rank[i as usize] = r as u32;
+    let sign = |a: &[[f64; 3]; 3], k: usize| if dot(a[k], axes[k]) < 0.0 { -1 } else { 1 };
+    let keyed = |a: &[[f64; 3]; 3]| -> Vec<([i64; 3], u32)> {
+        let s = [0, 1, 2].map(|k| sign(a, k));
+        let mut keyed: Vec<([i64; 3], u32)> = (0..n)
+            .map(|i| ([0, 1, 2].map(|k| s[k] * units[k][i]), i as u32))
+            .collect();
+        keyed.sort_unstable();
+        keyed
+    };
+    let keys_of = |k: &[([i64; 3], u32)]| k.iter().map(|e| e.0).collect::<Vec<[i64; 3]>>();
+    // the least vertex keys first; triangles only where vertices tie (a
+    // symmetric vertex set: a capsule's mirror, whose diagonals differ)
+    let mut best: Vec<usize> = Vec::new();
+    let mut best_keys: Option<Vec<[i64; 3]>> = None;
+    for (ci, a) in candidates.iter().enumerate() {
+        let keys = keys_of(&keyed(a));
+        match best_keys.as_ref().map(|b| keys.cmp(b)) {
+            None | Some(std::cmp::Ordering::Less) => {
+                best = vec![ci];
+                best_keys = Some(keys);
+            }
+            Some(std::cmp::Ordering::Equal) => best.push(ci),
+            Some(std::cmp::Ordering::Greater) => {}
+        }
     }
-    let mirrored = det3(axes) < 0.0;
-    let mut faces: Vec<[u32; 3]> = mesh
-        .faces
+    if best.len() == 1 {
+        return candidates[best[0]];
+    }
+    best.into_iter()
+        .map(|ci| {
+            let a = &candidates[ci];
+            let mut rank = vec![0u32; n];
+            for (r, &(_, i)) in keyed(a).iter().enumerate() {
+                rank[i as usize] = r as u32;
+            }
+            (canonical_triangles(&mesh.faces, &rank, det3(*a) < 0.0), ci)
+        })
+        .min()
+        .map_or(axes, |(_, ci)| candidates[ci])
+}
+
+/// The triangles renumbered by `rank`, each rotated to start at its least
+/// vertex (winding reversed when `mirrored`, as [`canonical_frame`] stores
+/// a mirroring frame's mesh), sorted.
+fn canonical_triangles(faces: &[[u32; 3]], rank: &[u32], mirrored: bool) -> Vec<[u32; 3]> {
+    let mut out: Vec<[u32; 3]> = faces
         .iter()
         .map(|f| {
             let g = if mirrored { [f[0], f[2], f[1]] } else { *f }.map(|i| rank[i as usize]);
@@ -491,8 +515,8 @@ fn canonical_form(
             [g[m], g[(m + 1) % 3], g[(m + 2) % 3]]
         })
         .collect();
-    faces.sort_unstable();
-    (keyed.into_iter().map(|(k, _)| k).collect(), faces)
+    out.sort_unstable();
+    out
 }
 
 fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
@@ -930,7 +954,7 @@ pub fn simplify(mesh: &Mesh, max_vertices: usize) -> (Mesh, Simplified) {
         return (mesh.clone(), Simplified::Unchanged);
     }
     if n > CLUSTER_ABOVE * max_vertices {
-        let positions = f32_positions(&mesh.vertices);
+        let positions = grouped_f32_positions(&mesh.vertices, false);
         let indices: Vec<u32> = mesh.faces.iter().flatten().copied().collect();
         let faces_per_vertex = mesh.faces.len() as f64 / n as f64;
         // meshoptimizer's asserts (whole triangles, indices in range,
@@ -955,9 +979,10 @@ pub fn simplify(mesh: &Mesh, max_vertices: usize) -> (Mesh, Simplified) {
     collapse(mesh, max_vertices)
 }
 
-/// Coordinates closer than this fraction of the bounding-box diagonal
-/// (chained) are one group: far above the rounding of a float file (6e-8
-/// of a coordinate) and far below the spacing of distinct vertices.
+/// Coordinates within this fraction of the bounding-box diagonal of a
+/// group's least value are one group: far above the rounding of a float
+/// file (6e-8 of a coordinate) and far below the spacing of distinct
+/// vertices.
 const GROUP_TOLERANCE: f64 = 1e-6;
 
 /// Group values are snapped to multiples of 2^-17 of the power of two
@@ -975,8 +1000,8 @@ fn group_grid(diag: f64) -> f64 {
 }
 
 /// The coordinate `k` of every vertex, grouped: values sorted, a new group
-/// wherever two consecutive values are more than [`GROUP_TOLERANCE`] ×
-/// `diag` apart. Output: each vertex's group rank (#V), and each group's
+/// at the first value more than [`GROUP_TOLERANCE`] × `diag` above the
+/// group's least one (a group is never wider, however dense the mesh). Output: each vertex's group rank (#V), and each group's
 /// value (its mean snapped to the grid of [`group_grid`]), the same
 /// for every vertex of the group. Coordinates that agree in exact
 /// arithmetic (a ring's height, a mirror pair's distance from the plane)
@@ -992,7 +1017,7 @@ fn coordinate_groups(vertices: &[[f64; 3]], k: usize, diag: f64) -> (Vec<u32>, V
     let mut values = Vec::new();
     let (mut start, mut g) = (0usize, 0u32);
     for i in 0..n {
-        if i > 0 && !(order[i].0 - order[i - 1].0 <= tol) {
+        if i > 0 && !(order[i].0 - order[start].0 <= tol) {
             values.push(group_value(&order[start..i], grid));
             start = i;
             g += 1;
@@ -1022,7 +1047,22 @@ fn group_value(members: &[(f64, u32)], grid: f64) -> f64 {
 /// copy of a symmetric model. Only its choices of collapses read these:
 /// the working mesh keeps the exact vertices.
 fn f32_positions(vertices: &[[f64; 3]]) -> Vec<[f32; 3]> {
+    grouped_f32_positions(vertices, true)
+}
+
+/// [`f32_positions`], or (`grouped` false) the plain positions: the vertex
+/// clustering of a model of millions of vertices reads those (grouping
+/// would cost three sorts and a hash of every vertex, and its cells round
+/// anyway).
+fn grouped_f32_positions(vertices: &[[f64; 3]], grouped: bool) -> Vec<[f32; 3]> {
     let (lo, hi) = bounding_box(vertices).unwrap_or(([0.0; 3], [0.0; 3]));
+    if !grouped {
+        let c = [0, 1, 2].map(|k| 0.5 * (lo[k] + hi[k]));
+        return vertices
+            .iter()
+            .map(|p| [0, 1, 2].map(|k| (p[k] - c[k]) as f32))
+            .collect();
+    }
     let diag = diagonal(vertices);
     let grid = group_grid(diag);
     let c = [0, 1, 2].map(|k| {
@@ -1039,9 +1079,32 @@ fn f32_positions(vertices: &[[f64; 3]]) -> Vec<[f32; 3]> {
             .map(|g| values[g as usize])
             .collect::<Vec<f64>>()
     });
-    (0..vertices.len())
+    let mut out: Vec<[f32; 3]> = (0..vertices.len())
         .map(|i| [0, 1, 2].map(|k| (snapped[k][i] - c[k]) as f32))
-        .collect()
+        .collect();
+    // distinct vertices snapped onto one point (an unwelded near-duplicate,
+    // a feature finer than the grid) would read as an attribute seam to
+    // meshoptimizer, which then locks them: those keep their own positions
+    let mut first: HashMap<[u32; 3], u32> = HashMap::with_capacity(out.len());
+    let mut shared = vec![false; out.len()];
+    for (i, p) in out.iter().enumerate() {
+        let key = p.map(f32::to_bits);
+        match first.entry(key) {
+            std::collections::hash_map::Entry::Occupied(e) => {
+                shared[i] = true;
+                shared[*e.get() as usize] = true;
+            }
+            std::collections::hash_map::Entry::Vacant(e) => {
+                e.insert(i as u32);
+            }
+        }
+    }
+    for (i, p) in out.iter_mut().enumerate() {
+        if shared[i] {
+            *p = [0, 1, 2].map(|k| (vertices[i][k] - c[k]) as f32);
+        }
+    }
+    out
 }
 
 /// The triangles of a meshoptimizer index list, without degenerate ones or
@@ -1461,6 +1524,39 @@ mod tests {
             ];
         }
         m
+    }
+
+    #[test]
+    fn grouped_positions_keep_ties_tied_and_distinct_vertices_distinct() {
+        // a ring of one height, read with rounding noise; a near-duplicate
+        // pair 3e-7 of the diagonal apart (unwelded); ordinary vertices
+        let mut v: Vec<[f64; 3]> = (0..16)
+            .map(|i| {
+                let u = i as f64 * std::f64::consts::PI / 8.0;
+                let noise = 1e-9 * ((i * 7919) % 13) as f64;
+                [u.cos(), u.sin(), 0.25 + noise]
+            })
+            .collect();
+        v.push([0.1, 0.2, -0.6]);
+        v.push([0.1 + 3e-7 * 2.0, 0.2, -0.6]);
+        v.push([-0.9, 0.3, 0.8]);
+        let p = f32_positions(&v);
+        // the ring's heights read as one value
+        assert!(p[..16].iter().all(|q| q[2] == p[0][2]), "{p:?}");
+        // every vertex keeps a position of its own
+        let distinct: std::collections::HashSet<[u32; 3]> =
+            p.iter().map(|q| q.map(f32::to_bits)).collect();
+        assert_eq!(distinct.len(), v.len());
+        // and each moves by at most a grid step (positions are relative to
+        // the bounding box's centre)
+        let grid = group_grid(diagonal(&v));
+        let (lo, hi) = bounding_box(&v).unwrap();
+        for (q, w) in p.iter().zip(&v) {
+            for k in 0..3 {
+                let d = w[k] - 0.5 * (lo[k] + hi[k]);
+                assert!((q[k] as f64 - d).abs() <= grid, "{q:?} {w:?}");
+            }
+        }
     }
 
     /// The largest relative change of an edge's length from `a` (scaled by
