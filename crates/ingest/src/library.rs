@@ -240,6 +240,12 @@ pub struct QueryVectors {
     pub shape_dna: Vec<f32>,
 }
 
+/// A search's nearest hit closer than this fraction of the second's is the
+/// query itself (a stored shape's copy: the same vector up to the rounding
+/// of a moved or re-encoded file, about 1e-8 of the next distance; the
+/// same-shape tests ask for 1%).
+const SELF_MATCH: f32 = 1e-3;
+
 /// Figures of the loaded library.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct LibraryStats {
@@ -860,7 +866,6 @@ impl Library {
         let want = k
             .saturating_add(exclude.is_some() as usize)
             .min(index.len());
-        let excluded = exclude.is_some() as usize;
         // Neighbourhood scaling (`[ranking] neighbourhood`) applies with a
         // vocabulary method and kept scales; r_max, the largest r_x, bounds
         // how far a scaled top k can reach into the unscaled order.
@@ -874,7 +879,9 @@ impl Library {
         // library, its own row left out), as far as its length allows.
         let pool = crate::ranking::first_pool(want, index.len(), r_max.is_some());
         let head_len = pool
-            .max(expansion.saturating_add(excluded))
+            // (one more than the expansion: the query itself may be among
+            // them, the excluded shape or a stored copy, below)
+            .max(expansion.saturating_add(1))
             .max(if r_max.is_some() && filter == Filter::All {
                 r_k.saturating_add(1)
             } else {
@@ -886,11 +893,24 @@ impl Library {
         } else {
             Vec::new()
         };
+        // A model searched for that is a stored shape's copy has that
+        // shape's vector, to rounding (the same pipeline, the same summary):
+        // its nearest hit at distance 0, or within SELF_MATCH of the next
+        // one's. It stays in the answer (at rank 1), but it is the query
+        // itself, not a neighbour: left out of the expansion and of r_q as
+        // similar-by-id leaves the shape out, so that the copy ranks the
+        // library as its shape does (measured on B0: SS-BoF "All" EER 6.48%
+        // by model against 6.29% by id before, the same 6.29% now).
+        let itself = exclude.or_else(|| match head.as_slice() {
+            [first, second, ..] if first.distance <= SELF_MATCH * second.distance => Some(first.id),
+            [only] if only.distance == 0.0 => Some(only.id),
+            _ => None,
+        });
         let expanded;
         let expanded_vector = if expansion > 0 && k > 0 {
             let neighbours: Vec<&[f32]> = head
                 .iter()
-                .filter(|h| Some(h.id) != exclude)
+                .filter(|h| Some(h.id) != itself)
                 .take(expansion)
                 .filter_map(|h| index.get(h.id))
                 .collect();
@@ -902,9 +922,9 @@ impl Library {
         let scales = match r_max {
             Some(r_max) => {
                 let r_q = if filter == Filter::All {
-                    index.neighbourhood_scale_of_hits(&head, exclude)
+                    index.neighbourhood_scale_of_hits(&head, itself)
                 } else {
-                    index.query_neighbourhood_scale(vector, exclude)?
+                    index.query_neighbourhood_scale(vector, itself)?
                 };
                 r_q.map(|r_q| (r_q, r_max))
             }

@@ -225,6 +225,67 @@ fn a_moved_rescaled_renumbered_or_converted_copy_is_found_first() {
     assert!(failures.is_empty(), "{failures:#?}");
 }
 
+/// A stored shape's copy, searched for by model, ranks the rest of the
+/// library exactly as similar-by-id ranks it for the shape (the copy is the
+/// query itself, not its own neighbour: not averaged into the expanded
+/// query, not counted in r_q), with query expansion and neighbourhood
+/// scaling on.
+#[test]
+fn a_copy_searched_by_model_ranks_the_library_as_its_shape_by_id() {
+    let dir = tempfile::tempdir().unwrap();
+    let (library, worker) = open(&dir.path().join("db"));
+    let mut meshes: Vec<(String, Mesh)> = shapes()
+        .into_iter()
+        .map(|(n, m)| (n.to_string(), m))
+        .collect();
+    // more shapes, so that the expansion averages neighbours in
+    for (i, m) in shapes().into_iter().enumerate() {
+        meshes.push((format!("{}-bent", m.0), bent(&m.1, 2.0 + i as f64)));
+    }
+    let ids = ingest(&library, &worker, &meshes);
+    retrain(&library, &worker);
+    assert!(library.ranking().query_expansion > 0 && library.ranking().neighbourhood > 0);
+    let n = ids.len();
+    for (i, (name, m)) in meshes.iter().enumerate() {
+        let moved = transformed(
+            &renumbered(m),
+            rotation([0.7, -0.2, 0.4], 1.1),
+            3.0,
+            [5.0, 1.0, -2.0],
+        );
+        let bytes = write::off(&moved);
+        let p = process(
+            &Input::bytes(&bytes).named("q.off"),
+            &LoadOptions::default(),
+            library.params(),
+        )
+        .unwrap();
+        let q = library.query_vectors(&p).unwrap();
+        for method in [Method::Ssbof, Method::Bof] {
+            let by_model = library
+                .search(&q, method, n, None, None, &|v, t| Ok(p.encode(v, t)?))
+                .unwrap()
+                .matches;
+            let by_id = library.similar(ids[i], method, n, None).unwrap().matches;
+            assert_eq!(by_model[0].id, ids[i], "{name} {method:?}: itself first");
+            assert!(by_model[0].distance < 1e-6, "{name} {method:?}");
+            // the copy's vector is the shape's to rounding (about 1e-8)
+            let rest: Vec<u64> = by_model[1..].iter().map(|m| m.id).collect();
+            let want: Vec<u64> = by_id.iter().map(|m| m.id).collect();
+            assert_eq!(rest, want, "{name} {method:?}");
+            for (a, b) in by_model[1..].iter().zip(&by_id) {
+                let gap = (a.distance - b.distance).abs() / b.distance;
+                assert!(
+                    gap < 1e-4,
+                    "{name} {method:?}: {} against {}",
+                    a.distance,
+                    b.distance
+                );
+            }
+        }
+    }
+}
+
 #[test]
 fn cut_shapes_find_their_unbroken_shape_not_each_other() {
     let dir = tempfile::tempdir().unwrap();
