@@ -315,9 +315,12 @@ fn pick_tau(lambda: &[f64], k: usize, extra: usize) -> Option<(usize, f64, f64)>
 }
 
 /// Unknowns below which a solve runs on one thread whatever it asks for
-/// (the dense products of `lanczos` use the same bound). At 10k unknowns two
-/// threads save about 15%; at 4k nothing.
-pub const PARALLEL_MIN_UNKNOWNS: usize = 8192;
+/// (the dense products of `lanczos` use the same bound). Measured (k = 130,
+/// quiet): at 4k two threads save nothing; from 8k to 16k they gave 0.87–1.12
+/// × the one-thread time, and 1.30 × (median of 3) on one CAD part of 10,746
+/// vertices; above 16k 0.74–1.07 × over 55 meshes of the real-file corpus
+/// and `../shared/data`.
+pub const PARALLEL_MIN_UNKNOWNS: usize = 16384;
 
 /// Block size: 8 for k ≥ 100 (measured best at k = 200: larger blocks make
 /// the products more efficient but need many more Krylov columns), smaller

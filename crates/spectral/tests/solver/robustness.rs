@@ -58,8 +58,8 @@ fn two_solves_are_bit_identical() {
 
 #[test]
 fn two_threads_agree_with_one_above_the_parallel_bound() {
-    // 130 × 64 = 8320 vertices, above `PARALLEL_MIN_UNKNOWNS`
-    let (v, f) = torus(130, 64, 1.0, 0.4);
+    // 260 × 64 = 16,640 vertices, above `PARALLEL_MIN_UNKNOWNS`
+    let (v, f) = torus(260, 64, 1.0, 0.4);
     assert!(v.len() >= heatseek_spectral::solve::PARALLEL_MIN_UNKNOWNS);
     let lb = LaplaceBeltrami::assemble(&v, &f, &LaplacianOptions::default()).unwrap();
     let opts = EigenOptions {
