@@ -901,11 +901,12 @@ impl Library {
         // similar-by-id leaves the shape out, so that the copy ranks the
         // library as its shape does (measured on B0: SS-BoF "All" EER 6.48%
         // by model against 6.29% by id before, the same 6.29% now).
-        let itself = exclude.or_else(|| match head.as_slice() {
+        let copy = match head.as_slice() {
             [first, second, ..] if first.distance <= SELF_MATCH * second.distance => Some(first.id),
             [only] if only.distance == 0.0 => Some(only.id),
             _ => None,
-        });
+        };
+        let itself = exclude.or(copy);
         let expanded;
         let expanded_vector = if expansion > 0 && k > 0 {
             let neighbours: Vec<&[f32]> = head
