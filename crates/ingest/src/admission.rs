@@ -125,6 +125,42 @@ pub fn job_estimate(upload_bytes: usize, params: &crate::PipelineParams) -> u64 
     estimate_job_bytes(upload_bytes, spectral_bytes(n, params.eigenpairs))
 }
 
+/// Bytes the loader holds per vertex and per triangle at its peak (the
+/// parsed and the repaired mesh, the reorientation's half-edges and edges):
+/// a 4,999,696-vertex, 9,999,392-triangle binary PLY peaked at 1.11 GB of
+/// RSS in `heatseek inspect`, about 64 B per vertex and 80 B per triangle
+/// by that count; rounded up for a glTF's decoded buffers.
+pub const LOADER_BYTES_PER_VERTEX: u64 = 96;
+/// See [`LOADER_BYTES_PER_VERTEX`].
+pub const LOADER_BYTES_PER_TRIANGLE: u64 = 96;
+
+/// [`job_estimate`] of one model, also from the geometry it declares: a
+/// glTF's bytes do not bound its vertices (a Draco or meshoptimizer stream
+/// decodes to ten times its size or more, one mesh placed by many nodes is
+/// copied per placement), so its accessor counts and placements
+/// ([`heatseek_mesh::declared_size`], clamped to the load limits, which
+/// the loader enforces) give the estimate when they give more.
+pub fn job_estimate_of(
+    input: &heatseek_mesh::Input<'_>,
+    limits: &heatseek_mesh::LoadOptions,
+    params: &crate::PipelineParams,
+) -> u64 {
+    let by_bytes = job_estimate(input.bytes.len(), params);
+    let Some(d) = heatseek_mesh::declared_size(input) else {
+        return by_bytes;
+    };
+    let vertices = d.vertices.min(limits.max_vertices as u64);
+    let triangles = d.triangles.min(limits.max_faces as u64);
+    let working = match params.resolution.max_vertices {
+        0 => vertices as usize,
+        m => m.min(vertices as usize).max(params.resolution.min_vertices),
+    };
+    let declared = LOADER_BYTES_PER_VERTEX * vertices
+        + LOADER_BYTES_PER_TRIANGLE * triangles
+        + spectral_bytes(working, params.eigenpairs);
+    by_bytes.max(declared)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -144,6 +180,37 @@ mod tests {
         drop(r2);
         let big = b.acquire(1000, Duration::ZERO).unwrap();
         assert_eq!(big.bytes(), 100);
+    }
+
+    #[test]
+    fn a_compressed_or_instanced_gltf_is_estimated_by_what_it_declares() {
+        let params = crate::PipelineParams::default();
+        let limits = heatseek_mesh::LoadOptions::default();
+        // a few hundred bytes of JSON: one Draco primitive declaring 3M
+        // vertices and 6M triangles, placed by two nodes
+        let gltf = br#"{"asset": {"version": "2.0"}, "scene": 0,
+            "scenes": [{"nodes": [0, 1]}], "nodes": [{"mesh": 0}, {"mesh": 0}],
+            "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1,
+              "extensions": {"KHR_draco_mesh_compression": {"bufferView": 0, "attributes": {"POSITION": 0}}}}]}],
+            "accessors": [{"count": 3000000, "type": "VEC3", "componentType": 5126},
+                          {"count": 18000000, "type": "SCALAR", "componentType": 5125}]}"#;
+        let input = heatseek_mesh::Input::bytes(gltf).named("scene.gltf");
+        let by_bytes = job_estimate(gltf.len(), &params);
+        let declared = job_estimate_of(&input, &limits, &params);
+        // two placements: 6M vertices, clamped to the 5M limit; 12M
+        // triangles, clamped to 10M
+        let want = LOADER_BYTES_PER_VERTEX * 5_000_000
+            + LOADER_BYTES_PER_TRIANGLE * 10_000_000
+            + spectral_bytes(params.resolution.max_vertices, params.eigenpairs);
+        assert_eq!(declared, want);
+        assert!(declared > 20 * by_bytes, "{declared} against {by_bytes}");
+        // other formats: their bytes bound them
+        let obj = b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n";
+        let input = heatseek_mesh::Input::bytes(obj).named("t.obj");
+        assert_eq!(
+            job_estimate_of(&input, &limits, &params),
+            job_estimate(obj.len(), &params)
+        );
     }
 
     #[test]

@@ -17,7 +17,9 @@ pub mod settings;
 pub mod thumbnail;
 pub mod worker;
 
-pub use admission::{estimate_job_bytes, job_estimate, spectral_bytes, MemoryBudget, Reservation};
+pub use admission::{
+    estimate_job_bytes, job_estimate, job_estimate_of, spectral_bytes, MemoryBudget, Reservation,
+};
 pub use library::{
     Committed, Library, LibraryError, LibraryStats, Match, Method, QueryVectors, SearchResult,
     DUPLICATE_TOLERANCE,

@@ -27,7 +27,7 @@ use heatseek_store::{
 };
 use serde::{Deserialize, Serialize};
 
-use crate::admission::{job_estimate, MemoryBudget};
+use crate::admission::{job_estimate_of, MemoryBudget};
 use crate::library::{Committed, Library, LibraryError};
 use crate::pipeline::{load_model, process_loaded, Processed};
 
@@ -522,7 +522,7 @@ impl Inner {
                         };
                         // reserve before loading: a task waits for memory
                         // as long as it takes (others free it as they end)
-                        let want = job_estimate(bytes.len(), self.library.params());
+                        let want = job_estimate_of(&input, &self.mesh, self.library.params());
                         let _memory = self.budget.as_ref().map(|b| b.acquire(want, Duration::MAX));
                         let model = load_model(&input, &self.mesh)?;
                         if ingest.on_duplicate == DuplicatePolicy::Skip {

@@ -141,6 +141,19 @@ pub fn load(input: &Input<'_>, opts: &LoadOptions) -> Result<LoadedMesh, MeshErr
     })
 }
 
+/// The geometry a glTF or GLB input declares (its accessor counts, once per
+/// placement), read from its JSON without decoding anything; None for the
+/// other formats, whose bytes bound their vertices, and for a document that
+/// does not parse. What an admission estimate needs before loading: a
+/// compressed or instanced glTF of a few MB can decode to millions of
+/// vertices.
+pub fn declared_size(input: &Input<'_>) -> Option<formats::gltf::DeclaredSize> {
+    match detect_format(input.format, input.name, input.bytes).ok()? {
+        f @ (Format::Gltf | Format::Glb) => formats::gltf::declared_size(f, input.bytes),
+        _ => None,
+    }
+}
+
 /// Reads a file and loads it. External glTF buffers are resolved in the file's
 /// own folder when `opts.allow_external_buffers` is set.
 pub fn load_path(path: &Path, opts: &LoadOptions) -> Result<LoadedMesh, MeshError> {

@@ -169,9 +169,10 @@ pub async fn upload(
     // Refuse unusable models now, with the loader's reason, rather than
     // acknowledge them and fail their task later.
     let (mesh, params) = (s.mesh.clone(), s.library.params().clone());
-    let upload_bytes = models.iter().map(|m| m.bytes.len()).max().unwrap_or(0);
+    // checked one after the other: the largest estimate of them
+    let want = s.estimate(&models);
     let models = s
-        .compute(upload_bytes, move || {
+        .compute(want, move || {
             for m in &models {
                 let input = Input {
                     bytes: &m.bytes,
@@ -401,9 +402,9 @@ pub async fn search(
     let k = p.k.unwrap_or(10);
     let (library, mesh) = (s.library.clone(), s.mesh.clone());
     let collection = p.collection.clone();
-    let upload_bytes = model.bytes.len();
+    let want = s.estimate(std::slice::from_ref(&model));
     let (result, query) = s
-        .compute(upload_bytes, move || {
+        .compute(want, move || {
             let input = Input {
                 bytes: &model.bytes,
                 name: model.file_name.as_deref(),

@@ -3,8 +3,12 @@
 use std::sync::Arc;
 use std::time::Duration;
 
-use heatseek_ingest::{job_estimate, Library, MemoryBudget, Worker};
+use axum::body::Bytes;
+use heatseek_ingest::{job_estimate_of, Library, MemoryBudget, Worker};
 use heatseek_mesh::LoadOptions;
+use heatseek_mesh::{Format, Input};
+
+use crate::upload::Model;
 use heatseek_store::Store;
 use tokio::sync::{OwnedSemaphorePermit, Semaphore};
 
@@ -39,6 +43,33 @@ impl AppState {
 
     /// A compute slot, waiting at most `queue_wait_ms`; 503 with
     /// `Retry-After` when none frees up.
+    /// The memory estimate of loading the largest of uploaded models (from
+    /// their bytes, and from the geometry a glTF declares), to be computed
+    /// by [`Self::compute`] on the blocking pool: a glTF's JSON is parsed
+    /// for it.
+    pub fn estimate(&self, models: &[Model]) -> impl FnOnce() -> u64 + Send + 'static {
+        let models: Vec<(Bytes, Option<String>, Option<Format>)> = models
+            .iter()
+            .map(|m| (m.bytes.clone(), m.file_name.clone(), m.format))
+            .collect();
+        let (mesh, library) = (self.mesh.clone(), self.library.clone());
+        move || {
+            models
+                .iter()
+                .map(|(bytes, name, format)| {
+                    let input = Input {
+                        bytes,
+                        name: name.as_deref(),
+                        format: *format,
+                        folder: None,
+                    };
+                    job_estimate_of(&input, &mesh, library.params())
+                })
+                .max()
+                .unwrap_or(0)
+        }
+    }
+
     pub async fn compute_slot(&self) -> Result<OwnedSemaphorePermit, ApiError> {
         let wait = Duration::from_millis(self.config.queue_wait_ms);
         match tokio::time::timeout(wait, self.compute.clone().acquire_owned()).await {
@@ -78,23 +109,25 @@ impl AppState {
         .map_err(|e| ApiError::internal(format!("the search failed: {e}")))?
     }
 
-    /// Runs CPU-heavy work on models of `upload_bytes` bytes in all on the
-    /// blocking pool, holding a compute slot and the job's memory estimate
-    /// (both waited for at most `queue_wait_ms`, then 503 with
-    /// `Retry-After`), bounded by the request timeout.
+    /// Runs CPU-heavy work on models on the blocking pool, holding a
+    /// compute slot and `want` bytes of the memory budget (the job's
+    /// estimate: [`Self::estimate`] of an upload at hand), both waited for
+    /// at most `queue_wait_ms`, then 503 with `Retry-After`, bounded by the
+    /// request timeout.
     pub async fn compute<T: Send + 'static>(
         &self,
-        upload_bytes: usize,
+        want: impl FnOnce() -> u64 + Send + 'static,
         f: impl FnOnce() -> Result<T, ApiError> + Send + 'static,
     ) -> Result<T, ApiError> {
         let permit = self.compute_slot().await?;
-        let want = job_estimate(upload_bytes, self.library.params());
         let (memory, wait) = (
             self.memory.clone(),
             Duration::from_millis(self.config.queue_wait_ms),
         );
         let job = tokio::task::spawn_blocking(move || {
             let _permit = permit;
+            // on the blocking pool: a glTF's estimate parses its JSON
+            let want = want();
             let Some(_reserved) = memory.acquire(want, wait) else {
                 return Err(ApiError::busy(
                     axum::http::StatusCode::SERVICE_UNAVAILABLE,

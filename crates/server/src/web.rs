@@ -110,30 +110,33 @@ pub async fn thumbnail(State(s): State<SharedState>, Id(id): Id) -> Result<Respo
         return Ok(png(p));
     }
     let (mesh, size) = (s.mesh.clone(), s.library.params().thumbnail_size.max(64));
-    let upload_bytes = stored_upload_bytes(&s, id).await?;
+    let want = stored_estimate(&s, id).await?;
     let bytes = s
-        .compute(upload_bytes, move || {
-            let (bytes, r) = stored_model(store.as_ref(), id)?;
-            let loaded = heatseek_mesh::load(
-                &Input {
-                    bytes: &bytes,
-                    name: r.file_name.as_deref(),
-                    format: r.format.parse().ok(),
-                    folder: None,
-                },
-                &mesh,
-            )?;
-            let p = render_thumbnail(
-                &loaded.mesh.vertices,
-                &loaded.mesh.faces,
-                &ThumbnailOptions {
-                    size,
-                    ..Default::default()
-                },
-            );
-            store.put_thumbnail(id, &p)?;
-            Ok(p)
-        })
+        .compute(
+            move || want,
+            move || {
+                let (bytes, r) = stored_model(store.as_ref(), id)?;
+                let loaded = heatseek_mesh::load(
+                    &Input {
+                        bytes: &bytes,
+                        name: r.file_name.as_deref(),
+                        format: r.format.parse().ok(),
+                        folder: None,
+                    },
+                    &mesh,
+                )?;
+                let p = render_thumbnail(
+                    &loaded.mesh.vertices,
+                    &loaded.mesh.faces,
+                    &ThumbnailOptions {
+                        size,
+                        ..Default::default()
+                    },
+                );
+                store.put_thumbnail(id, &p)?;
+                Ok(p)
+            },
+        )
         .await?;
     Ok(png(bytes))
 }
@@ -232,18 +235,21 @@ pub async fn shape_mesh(
 ) -> Result<Json<Value>, ApiError> {
     let store = s.store().clone();
     let (mesh, params) = (s.mesh.clone(), s.library.params().clone());
-    let upload_bytes = stored_upload_bytes(&s, id).await?;
+    let want = stored_estimate(&s, id).await?;
     let v = s
-        .compute(upload_bytes, move || {
-            let (bytes, r) = stored_model(store.as_ref(), id)?;
-            let input = Input {
-                bytes: &bytes,
-                name: r.file_name.as_deref(),
-                format: r.format.parse().ok(),
-                folder: None,
-            };
-            mesh_json(&input, &mesh, &params, p.hks_t.as_deref())
-        })
+        .compute(
+            move || want,
+            move || {
+                let (bytes, r) = stored_model(store.as_ref(), id)?;
+                let input = Input {
+                    bytes: &bytes,
+                    name: r.file_name.as_deref(),
+                    format: r.format.parse().ok(),
+                    folder: None,
+                };
+                mesh_json(&input, &mesh, &params, p.hks_t.as_deref())
+            },
+        )
         .await?;
     Ok(Json(v))
 }
@@ -278,9 +284,9 @@ pub async fn posted_mesh(
     }
     let m = list.remove(0);
     let (mesh, params) = (s.mesh.clone(), s.library.params().clone());
-    let upload_bytes = m.bytes.len();
+    let want = s.estimate(std::slice::from_ref(&m));
     let v = s
-        .compute(upload_bytes, move || {
+        .compute(want, move || {
             let input = Input {
                 bytes: &m.bytes,
                 name: m.file_name.as_deref(),
@@ -293,11 +299,18 @@ pub async fn posted_mesh(
     Ok(Json(v))
 }
 
-/// The stored upload's size (for the memory estimate), 0 when unknown.
-async fn stored_upload_bytes(s: &SharedState, id: u64) -> Result<usize, ApiError> {
+/// The memory estimate of loading a stored model again: from its upload's
+/// size and from the mesh its record says it loads to (a compressed glTF's
+/// bytes do not bound it); 0 when the shape is unknown.
+async fn stored_estimate(s: &SharedState, id: u64) -> Result<u64, ApiError> {
     let store = s.store().clone();
     let r = tokio::task::spawn_blocking(move || store.shape(id))
         .await
         .map_err(|e| ApiError::internal(e.to_string()))??;
-    Ok(r.map_or(0, |r| r.upload_bytes as usize))
+    let params = s.library.params();
+    Ok(r.map_or(0, |r| {
+        let loaded = heatseek_ingest::admission::LOADER_BYTES_PER_VERTEX * r.stats.vertices as u64
+            + heatseek_ingest::admission::LOADER_BYTES_PER_TRIANGLE * r.stats.faces as u64;
+        heatseek_ingest::job_estimate(r.upload_bytes as usize, params).max(loaded)
+    }))
 }

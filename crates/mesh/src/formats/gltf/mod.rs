@@ -28,6 +28,7 @@ use std::path::Path;
 use crate::{Format, LoadOptions, Location, MeshError, RawMesh};
 
 mod accessor;
+mod declared;
 mod document;
 mod draco;
 mod embed;
@@ -36,6 +37,7 @@ mod meshopt;
 mod reader;
 mod transform;
 
+pub use declared::{declared_size, DeclaredSize};
 pub use embed::embed_external_buffers;
 pub use extensions::GEOMETRY_EXTENSIONS;
 
