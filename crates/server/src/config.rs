@@ -17,7 +17,8 @@ pub struct ServerConfig {
     pub queue_wait_ms: u64,
     /// Bytes that model-loading jobs (searches by model, upload checks,
     /// ingest tasks) may reserve together, by their estimates; more wait.
-    /// 0: a quarter of the machine's memory.
+    /// 0: a quarter of the machine's memory, at most
+    /// [`DEFAULT_BUDGET_CAP`].
     pub memory_budget: u64,
     /// Ingest tasks waiting before uploads are refused with 429.
     pub max_queue: usize,
@@ -51,10 +52,20 @@ impl Default for ServerConfig {
     }
 }
 
+/// The default memory budget's ceiling: the server's peak RSS stays
+/// within 2 GiB at the defaults with its own index and caches beside it
+/// (estimates run about twice a large model's real peak: two 5M-vertex
+/// searches side by side, both admitted by a 6 GiB budget, peaked at
+/// 2.46 GiB; with this ceiling they run one after the other). A larger
+/// machine that should load large models side by side sets
+/// `memory_budget`.
+pub const DEFAULT_BUDGET_CAP: u64 = 3 << 29;
+
 impl ServerConfig {
     /// The memory budget in bytes: `memory_budget`, or a quarter of the
-    /// machine's memory (`MemTotal` of /proc/meminfo; 2 GiB where that
-    /// cannot be read).
+    /// machine's memory (`MemTotal` of /proc/meminfo), at most
+    /// [`DEFAULT_BUDGET_CAP`] (1.5 GiB; also where /proc/meminfo cannot be
+    /// read).
     pub fn budget_bytes(&self) -> u64 {
         if self.memory_budget > 0 {
             return self.memory_budget;
@@ -68,6 +79,6 @@ impl ServerConfig {
                     .and_then(|kb| kb.parse::<u64>().ok())
             })
             .map(|kb| kb * 1024);
-        total.map_or(2 << 30, |t| t / 4)
+        total.map_or(DEFAULT_BUDGET_CAP, |t| (t / 4).min(DEFAULT_BUDGET_CAP))
     }
 }
