@@ -14,7 +14,7 @@ use std::collections::HashMap;
 type FastMap<K, V> = HashMap<K, V, foldhash::fast::RandomState>;
 
 use crate::mesh::{bounding_box, norm, sub, triangle_area};
-use crate::topology::{edge_counts, edge_faces, EdgeCounts, EdgeUse};
+use crate::topology::{edge_faces, EdgeCounts, EdgeFaces, EdgeUse};
 use crate::{Mesh, MeshError, RawMesh};
 
 /// What the repair pass did; travels with every stored shape.
@@ -117,7 +117,7 @@ pub(crate) fn repair_counting_edges(
     let input_faces = raw.faces.len();
 
     // 1. Unreferenced vertices, then finiteness of those that remain.
-    let (mut vertices, mut faces, dropped) = compact(&raw.vertices, raw.faces);
+    let (mut vertices, mut faces, dropped) = compact_owned(raw.vertices, raw.faces);
     report.unreferenced_vertices += dropped;
     if let Some(v) = vertices
         .iter()
@@ -139,7 +139,7 @@ pub(crate) fn repair_counting_edges(
         // most meshes weld nothing: then the faces are already compact
         if map.iter().enumerate().any(|(i, &m)| m as usize != i) {
             let before = vertices.len();
-            let (v, f, _) = compact(&vertices, faces);
+            let (v, f, _) = compact_owned(vertices, faces);
             vertices = v;
             faces = f;
             report.welded_vertices = before - vertices.len();
@@ -152,15 +152,17 @@ pub(crate) fn repair_counting_edges(
     // Laplacian clamps their cotangents.
     let min_area = (1e-12 * diagonal).powi(2);
     let n_before_removal = faces.len();
-    let mut valid = Vec::with_capacity(faces.len());
     // collinear corners: a T-junction filler or a sliver far beyond what any
     // Laplacian resolves; removed, and the face across its longest edge is
     // split at its middle corner so that no crack opens (below)
     let mut collinear: Vec<[u32; 3]> = Vec::new();
-    for f in faces {
+    // filtered in place (in order): a second list of 10M faces would be
+    // 120 MB of fresh pages
+    let mut valid = faces;
+    valid.retain(|&f| {
         if f[0] == f[1] || f[1] == f[2] || f[0] == f[2] {
             report.degenerate_faces += 1;
-            continue;
+            return false;
         }
         let area = triangle_area(
             vertices[f[0] as usize],
@@ -169,16 +171,16 @@ pub(crate) fn repair_counting_edges(
         );
         if area.is_nan() || area <= min_area {
             report.zero_area_faces += 1;
-            continue;
+            return false;
         }
         let longest = longest_edge_squared(&vertices, f);
         if area <= COLLINEAR * longest {
             report.zero_area_faces += 1;
             collinear.push(f);
-            continue;
+            return false;
         }
-        valid.push(f);
-    }
+        true
+    });
     // Duplicates (the same three corners in any order). A duplicated face
     // makes each of its edges non-manifold, or (a lone double triangle)
     // manifold between two faces of the same corners; so when the edges the
@@ -187,15 +189,9 @@ pub(crate) fn repair_counting_edges(
     let mut edges = None;
     if opts.reorient {
         let e = edge_faces(&valid);
-        let suspect = e.iter().any(|u| match *u {
-            EdgeUse::NonManifold => true,
-            EdgeUse::Manifold { a, b, .. } => {
-                corner_set(valid[a as usize]) == corner_set(valid[b as usize])
-            }
-            EdgeUse::Boundary => false,
-        });
-        if !suspect {
-            edges = Some(e);
+        let scan = scan_edges(&e, Some(&valid));
+        if scan.counts.1 == 0 && !scan.doubled {
+            edges = Some((e, scan));
         }
     }
     let mut kept = if edges.is_some() {
@@ -223,7 +219,7 @@ pub(crate) fn repair_counting_edges(
     let (vertices, mut faces) = if kept.len() == n_before_removal && collinear.is_empty() {
         (vertices, kept)
     } else {
-        let (v, f, orphaned) = compact(&vertices, kept);
+        let (v, f, orphaned) = compact_owned(vertices, kept);
         report.unreferenced_vertices += orphaned;
         (v, f)
     };
@@ -335,6 +331,40 @@ fn close_collinear(vertices: &[[f64; 3]], collinear: &[[u32; 3]], kept: &mut Vec
         added.push([c, v, w]);
     }
     kept.extend(added);
+}
+
+/// [`compact`] of vertices the caller owns, in place: when every vertex is
+/// referenced (nearly every file) nothing is copied (a new list of 5M
+/// vertices and faces was 240 MB of fresh pages), otherwise the kept
+/// vertices move down in their order.
+pub(crate) fn compact_owned(
+    mut vertices: Vec<[f64; 3]>,
+    mut faces: Vec<[u32; 3]>,
+) -> (Vec<[f64; 3]>, Vec<[u32; 3]>, usize) {
+    const UNUSED: u32 = u32::MAX;
+    let mut new_index = vec![UNUSED; vertices.len()];
+    for f in &faces {
+        for &i in f {
+            new_index[i as usize] = 0;
+        }
+    }
+    if !new_index.contains(&UNUSED) {
+        return (vertices, faces, 0);
+    }
+    let mut next = 0;
+    for i in 0..vertices.len() {
+        if new_index[i] != UNUSED {
+            new_index[i] = next as u32;
+            vertices[next] = vertices[i];
+            next += 1;
+        }
+    }
+    let dropped = vertices.len() - next;
+    vertices.truncate(next);
+    for f in faces.iter_mut() {
+        *f = f.map(|i| new_index[i as usize]);
+    }
+    (vertices, faces, dropped)
 }
 
 /// Drops vertices no face uses and renumbers the rest in their old order.
@@ -508,20 +538,66 @@ fn weld_by_grid(vertices: &[[f64; 3]], lo: [f64; 3], dist: f64) -> Vec<u32> {
     map
 }
 
+/// What one pass over the edges tells.
+#[derive(Debug, Clone, Copy)]
+struct EdgeScan {
+    /// (boundary, non-manifold) edges
+    counts: EdgeCounts,
+    /// whether two faces traverse a manifold edge in the same direction
+    disagree: bool,
+    /// whether a manifold edge joins two faces of the same three corners
+    /// (a lone doubled triangle; only looked for when `faces` is given)
+    doubled: bool,
+}
+
+/// Counts, disagreement and doubled triangles in one pass over `edges` (of
+/// `faces`, when given): on 10M faces each pass over the half-edges is
+/// about 0.05 s, and three were made.
+fn scan_edges(edges: &EdgeFaces, faces: Option<&[[u32; 3]]>) -> EdgeScan {
+    let mut scan = EdgeScan {
+        counts: (0, 0),
+        disagree: false,
+        doubled: false,
+    };
+    for e in edges.iter() {
+        match e {
+            EdgeUse::Boundary => scan.counts.0 += 1,
+            EdgeUse::NonManifold => scan.counts.1 += 1,
+            EdgeUse::Manifold {
+                a,
+                a_forward,
+                b,
+                b_forward,
+            } => {
+                scan.disagree |= a_forward == b_forward;
+                if let Some(f) = faces {
+                    scan.doubled |= corner_set(f[a as usize]) == corner_set(f[b as usize]);
+                }
+            }
+        }
+    }
+    scan
+}
+
 /// Makes neighbouring faces agree on orientation: two faces sharing a
 /// manifold edge must traverse it in opposite directions. A breadth-first walk
 /// per component flips faces to agree with the first face reached; then, if
 /// more than half of a component was flipped, the whole component is flipped
 /// back, so the file's majority orientation wins. Returns (faces flipped,
 /// edges still in conflict).
-fn reorient(faces: &mut [[u32; 3]], edges: Option<Vec<EdgeUse>>) -> (usize, usize, EdgeCounts) {
-    let edges = edges.unwrap_or_else(|| edge_faces(faces));
+fn reorient(
+    faces: &mut [[u32; 3]],
+    edges: Option<(EdgeFaces, EdgeScan)>,
+) -> (usize, usize, EdgeCounts) {
+    let (edges, scan) = edges.unwrap_or_else(|| {
+        let e = edge_faces(faces);
+        let scan = scan_edges(&e, None);
+        (e, scan)
+    });
     // flipping a face keeps how many faces each edge has: these counts hold
     // for the reoriented mesh
-    let counts = edge_counts(&edges);
-    let any_disagree = edges.iter().any(
-        |e| matches!(*e, EdgeUse::Manifold { a_forward, b_forward, .. } if a_forward == b_forward),
-    );
+    let counts = scan.counts;
+    let any_disagree = scan.disagree;
     // Already consistent (most files): the walk below would flip nothing and
     // find no conflict. Skipping it saves two passes over #F faces in
     // breadth-first order, a cache miss per face on meshes of millions.
@@ -534,13 +610,13 @@ fn reorient(faces: &mut [[u32; 3]], edges: Option<Vec<EdgeUse>>) -> (usize, usiz
     // array (one allocation, not one per face).
     let mut adj: Vec<[(u32, bool); 3]> = vec![[(u32::MAX, false); 3]; faces.len()];
     let mut degree: Vec<u8> = vec![0; faces.len()];
-    for e in &edges {
+    for e in edges.iter() {
         if let EdgeUse::Manifold {
             a,
             a_forward,
             b,
             b_forward,
-        } = *e
+        } = e
         {
             let disagree = a_forward == b_forward;
             for (x, y) in [(a, b), (b, a)] {
@@ -612,6 +688,24 @@ mod tests {
             faces,
             ..RawMesh::default()
         }
+    }
+
+    /// In place or copied, compaction gives the same vertices and faces.
+    #[test]
+    fn compact_owned_is_compact() {
+        let v: Vec<[f64; 3]> = (0..8).map(|i| [i as f64, 0.5 * i as f64, 1.0]).collect();
+        for faces in [
+            vec![[0, 1, 2], [2, 3, 0], [4, 5, 6], [7, 6, 5]],
+            vec![[1, 3, 5], [5, 3, 7]],
+            vec![[7, 2, 4]],
+        ] {
+            let want = compact(&v, faces.clone());
+            assert_eq!(compact_owned(v.clone(), faces), want);
+        }
+        let (kept, faces, dropped) = compact_owned(v.clone(), vec![[1, 3, 5], [5, 3, 7]]);
+        assert_eq!(dropped, 4);
+        assert_eq!(kept, vec![v[1], v[3], v[5], v[7]]);
+        assert_eq!(faces, vec![[0, 1, 2], [2, 1, 3]]);
     }
 
     #[test]

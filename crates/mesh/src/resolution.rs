@@ -955,14 +955,14 @@ pub fn simplify(mesh: &Mesh, max_vertices: usize) -> (Mesh, Simplified) {
     }
     if n > CLUSTER_ABOVE * max_vertices {
         let positions = grouped_f32_positions(&mesh.vertices, false);
-        let indices: Vec<u32> = mesh.faces.iter().flatten().copied().collect();
+        let indices: &[u32] = mesh.faces.as_flattened();
         let faces_per_vertex = mesh.faces.len() as f64 / n as f64;
         // meshoptimizer's asserts (whole triangles, indices in range,
         // target ≤ count) hold by construction
         let target = ((faces_per_vertex * (CLUSTER_TO * max_vertices) as f64) as usize * 3)
             .clamp(12, indices.len());
         let clustered =
-            meshopt::simplify_sloppy_decoder(&indices, &positions, target, f32::MAX, None);
+            meshopt::simplify_sloppy_decoder(indices, &positions, target, f32::MAX, None);
         let faces = distinct_faces(&clustered);
         if faces.len() >= 4 {
             // the coarse mesh in canonical order (the working mesh's
@@ -1132,7 +1132,7 @@ fn collapse(mesh: &Mesh, max_vertices: usize) -> (Mesh, Simplified) {
         return (mesh.clone(), Simplified::Unchanged);
     }
     let positions = f32_positions(&mesh.vertices);
-    let indices: Vec<u32> = mesh.faces.iter().flatten().copied().collect();
+    let indices: &[u32] = mesh.faces.as_flattened();
     let faces_per_vertex = mesh.faces.len() as f64 / n as f64;
     let mut how = Simplified::Collapsed;
     let mut target_faces = (faces_per_vertex * max_vertices as f64) as usize;
@@ -1141,7 +1141,7 @@ fn collapse(mesh: &Mesh, max_vertices: usize) -> (Mesh, Simplified) {
         let target = (3 * target_faces.max(4)).min(indices.len());
         let result = if attempt < 3 {
             meshopt::simplify_decoder(
-                &indices,
+                indices,
                 &positions,
                 target,
                 f32::MAX,
@@ -1150,7 +1150,7 @@ fn collapse(mesh: &Mesh, max_vertices: usize) -> (Mesh, Simplified) {
             )
         } else {
             how = Simplified::Sloppy;
-            meshopt::simplify_sloppy_decoder(&indices, &positions, target, f32::MAX, None)
+            meshopt::simplify_sloppy_decoder(indices, &positions, target, f32::MAX, None)
         };
         let faces = distinct_faces(&result);
         if faces.is_empty() {

@@ -20,13 +20,30 @@ pub enum EdgeUse {
     NonManifold,
 }
 
-/// One entry per undirected edge of `faces` (#F by 3), in order of the sorted
-/// (lower, higher) vertex pair. O(#F): the 3·#F half-edges are bucketed by
-/// their lower vertex (a counting sort), and each bucket — a vertex's few
-/// edges to higher neighbours — is sorted on its own. Deterministic, and
-/// several times faster than one sort of all half-edges on meshes of
+/// The undirected edges of `faces` (#F by 3) and how faces use them, in
+/// order of the sorted (lower, higher) vertex pair: [`EdgeFaces::iter`]
+/// gives one [`EdgeUse`] per edge. O(#F): the 3·#F half-edges are bucketed
+/// by their lower vertex (a counting sort), and each bucket — a vertex's
+/// few edges to higher neighbours — is sorted on its own. Deterministic,
+/// and several times faster than one sort of all half-edges on meshes of
 /// millions of faces (measured 1.3 s on 4M faces for the global sort).
-pub fn edge_faces(faces: &[[u32; 3]]) -> Vec<EdgeUse> {
+///
+/// A half-edge is one u64, (higher vertex, face, forward) packed so that
+/// integer order is the order of the triple, and the edges are read off
+/// the sorted buckets when iterated rather than stored: on 10M faces this
+/// is 240 MB of half-edges, where (u32, u32, bool) triples and a list of
+/// edges took 540 MB of fresh pages, the largest allocation of a load.
+///
+/// Panics above 1,431,655,765 faces (3·#F half-edges are counted in u32,
+/// and a face index shares 32 bits with the direction); the load limits
+/// stop far below that.
+pub fn edge_faces(faces: &[[u32; 3]]) -> EdgeFaces {
+    assert!(
+        faces.len() <= u32::MAX as usize / 3,
+        "edge_faces: {} faces, at most {}",
+        faces.len(),
+        u32::MAX / 3
+    );
     let n = faces
         .iter()
         .flat_map(|f| f.iter())
@@ -45,47 +62,106 @@ pub fn edge_faces(faces: &[[u32; 3]]) -> Vec<EdgeUse> {
     }
     // (higher vertex, face, forward) per half-edge, placed in its bucket
     let mut fill = start.clone();
-    let mut half: Vec<(u32, u32, bool)> = vec![(0, 0, false); 3 * faces.len()];
+    let mut half: Vec<u64> = vec![0; 3 * faces.len()];
     for (f, tri) in faces.iter().enumerate() {
         for k in 0..3 {
             let (i, j) = (tri[k], tri[(k + 1) % 3]);
             let lo = i.min(j) as usize;
-            half[fill[lo] as usize] = (i.max(j), f as u32, i < j);
+            half[fill[lo] as usize] =
+                (u64::from(i.max(j)) << 32) | ((f as u64) << 1) | u64::from(i < j);
             fill[lo] += 1;
         }
     }
     drop(fill);
-    let mut out = Vec::with_capacity(half.len() / 2 + 1);
     for v in 0..n {
-        let bucket = &mut half[start[v] as usize..start[v + 1] as usize];
-        bucket.sort_unstable();
-        let mut s = 0;
-        while s < bucket.len() {
-            let mut e = s + 1;
-            while e < bucket.len() && bucket[e].0 == bucket[s].0 {
-                e += 1;
-            }
-            out.push(match e - s {
-                1 => EdgeUse::Boundary,
-                2 => EdgeUse::Manifold {
-                    a: bucket[s].1,
-                    a_forward: bucket[s].2,
-                    b: bucket[s + 1].1,
-                    b_forward: bucket[s + 1].2,
-                },
-                _ => EdgeUse::NonManifold,
-            });
-            s = e;
+        half[start[v] as usize..start[v + 1] as usize].sort_unstable();
+    }
+    EdgeFaces { start, half }
+}
+
+/// The edges of a face list, from [`edge_faces`].
+#[derive(Debug, Clone)]
+pub struct EdgeFaces {
+    /// start[v]..start[v + 1]: the half-edges whose lower vertex is v
+    start: Vec<u32>,
+    /// sorted within each bucket: higher vertex << 32 | face << 1 | forward
+    half: Vec<u64>,
+}
+
+impl EdgeFaces {
+    /// One [`EdgeUse`] per undirected edge, in order of the sorted (lower,
+    /// higher) vertex pair.
+    pub fn iter(&self) -> EdgeIter<'_> {
+        EdgeIter {
+            start: &self.start,
+            half: &self.half,
+            v: 0,
+            pos: 0,
         }
     }
-    out
+
+    /// Number of undirected edges (one pass over the half-edges).
+    pub fn len(&self) -> usize {
+        self.iter().count()
+    }
+
+    /// Whether there is no edge (no face).
+    pub fn is_empty(&self) -> bool {
+        self.half.is_empty()
+    }
+}
+
+/// Iterator of [`EdgeFaces::iter`].
+#[derive(Debug, Clone)]
+pub struct EdgeIter<'a> {
+    start: &'a [u32],
+    half: &'a [u64],
+    /// lower vertex of the bucket that holds `pos`
+    v: usize,
+    /// first half-edge not yet read
+    pos: usize,
+}
+
+impl Iterator for EdgeIter<'_> {
+    type Item = EdgeUse;
+
+    fn next(&mut self) -> Option<EdgeUse> {
+        let s = self.pos;
+        if s >= self.half.len() {
+            return None;
+        }
+        while self.start[self.v + 1] as usize <= s {
+            self.v += 1;
+        }
+        let end = self.start[self.v + 1] as usize;
+        let hi = self.half[s] >> 32;
+        let mut e = s + 1;
+        while e < end && self.half[e] >> 32 == hi {
+            e += 1;
+        }
+        self.pos = e;
+        let face = |x: u64| ((x as u32) >> 1, x & 1 == 1);
+        Some(match e - s {
+            1 => EdgeUse::Boundary,
+            2 => {
+                let ((a, a_forward), (b, b_forward)) = (face(self.half[s]), face(self.half[s + 1]));
+                EdgeUse::Manifold {
+                    a,
+                    a_forward,
+                    b,
+                    b_forward,
+                }
+            }
+            _ => EdgeUse::NonManifold,
+        })
+    }
 }
 
 /// Numbers of (boundary, non-manifold) edges of a mesh.
 pub(crate) type EdgeCounts = (usize, usize);
 
 /// How many of `edges` (from [`edge_faces`]) are boundary and non-manifold.
-pub(crate) fn edge_counts(edges: &[EdgeUse]) -> EdgeCounts {
+pub(crate) fn edge_counts(edges: &EdgeFaces) -> EdgeCounts {
     edges.iter().fold((0, 0), |(b, n), e| match e {
         EdgeUse::Boundary => (b + 1, n),
         EdgeUse::NonManifold => (b, n + 1),
@@ -234,5 +310,57 @@ mod tests {
         assert_eq!(s.non_manifold_edges, 1);
         assert_eq!(s.boundary_edges, 6 + 3);
         assert!((s.area - 2.0).abs() < 1e-12);
+    }
+
+    /// The packed half-edges give what a plain sort of (lower, higher,
+    /// face, forward) tuples gives, on random faces over few vertices (so
+    /// that edges with one, two and many faces all occur, and several
+    /// buckets hold the same higher vertex).
+    #[test]
+    fn edge_faces_matches_a_sort_of_all_half_edges() {
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = |m: u32| {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state % u64::from(m)) as u32
+        };
+        for (nv, nf) in [(4, 3), (9, 40), (30, 200), (200, 300)] {
+            let faces: Vec<[u32; 3]> = (0..nf)
+                .map(|_| loop {
+                    let f = [next(nv), next(nv), next(nv)];
+                    if f[0] != f[1] && f[1] != f[2] && f[0] != f[2] {
+                        break f;
+                    }
+                })
+                .collect();
+            let mut all: Vec<(u32, u32, u32, bool)> = Vec::new();
+            for (f, t) in faces.iter().enumerate() {
+                for k in 0..3 {
+                    let (i, j) = (t[k], t[(k + 1) % 3]);
+                    all.push((i.min(j), i.max(j), f as u32, i < j));
+                }
+            }
+            all.sort_unstable();
+            let mut want = Vec::new();
+            for g in all.chunk_by(|x, y| (x.0, x.1) == (y.0, y.1)) {
+                want.push(match g {
+                    [_] => EdgeUse::Boundary,
+                    [x, y] => EdgeUse::Manifold {
+                        a: x.2,
+                        a_forward: x.3,
+                        b: y.2,
+                        b_forward: y.3,
+                    },
+                    _ => EdgeUse::NonManifold,
+                });
+            }
+            let edges = edge_faces(&faces);
+            let got: Vec<EdgeUse> = edges.iter().collect();
+            assert_eq!(got, want, "{nv} vertices, {nf} faces");
+            assert_eq!(edges.len(), want.len());
+        }
+        assert!(edge_faces(&[]).is_empty());
+        assert_eq!(edge_faces(&[]).iter().count(), 0);
     }
 }

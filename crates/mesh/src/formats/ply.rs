@@ -461,7 +461,13 @@ pub fn parse(bytes: &[u8], opts: &LoadOptions) -> Result<RawMesh, MeshError> {
                     format!("the {} element has no vertex_indices list", show(&el.name)),
                 ));
             };
-            check_face_count(el.count, opts)?;
+            let declared = check_face_count(el.count, opts)?;
+            // the count is within the face limit and the rest of the file
+            // holds that many records (checked above): reserved at once,
+            // not regrown while 10M faces are pushed
+            if !strips {
+                raw.faces.reserve_exact(declared);
+            }
             let mut first = 0;
             if let ([Property::List { count, item, .. }], false, false) =
                 (&el.props[..], strips, header.encoding == Encoding::Ascii)
