@@ -348,6 +348,11 @@ pub(crate) fn compact_owned(
             new_index[i as usize] = 0;
         }
     }
+    // a parser's lists may hold up to twice their length (pushed without
+    // a known count): release that, as the copy used to (a shrinking
+    // realloc of a large block is a remap, not a copy)
+    vertices.shrink_to_fit();
+    faces.shrink_to_fit();
     if !new_index.contains(&UNUSED) {
         return (vertices, faces, 0);
     }
@@ -361,6 +366,7 @@ pub(crate) fn compact_owned(
     }
     let dropped = vertices.len() - next;
     vertices.truncate(next);
+    vertices.shrink_to_fit();
     for f in faces.iter_mut() {
         *f = f.map(|i| new_index[i as usize]);
     }
