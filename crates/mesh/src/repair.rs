@@ -341,13 +341,7 @@ pub(crate) fn compact_owned(
     mut vertices: Vec<[f64; 3]>,
     mut faces: Vec<[u32; 3]>,
 ) -> (Vec<[f64; 3]>, Vec<[u32; 3]>, usize) {
-    const UNUSED: u32 = u32::MAX;
-    let mut new_index = vec![UNUSED; vertices.len()];
-    for f in &faces {
-        for &i in f {
-            new_index[i as usize] = 0;
-        }
-    }
+    let mut new_index = referenced(vertices.len(), &faces);
     // a parser's lists may hold up to twice their length (pushed without
     // a known count): release that, as the copy used to (a shrinking
     // realloc of a large block is a remap, not a copy)
@@ -375,17 +369,15 @@ pub(crate) fn compact_owned(
 
 /// Drops vertices no face uses and renumbers the rest in their old order.
 /// Returns the new vertices, the renumbered faces and how many were dropped.
+///
+/// (Not `compact_owned` of a copy: the working resolution compacts a few
+/// thousand faces of a mesh of millions of vertices, where copying them
+/// all would touch 120 MB for a result of a few hundred kB.)
 pub(crate) fn compact(
     vertices: &[[f64; 3]],
     faces: Vec<[u32; 3]>,
 ) -> (Vec<[f64; 3]>, Vec<[u32; 3]>, usize) {
-    const UNUSED: u32 = u32::MAX;
-    let mut new_index = vec![UNUSED; vertices.len()];
-    for f in &faces {
-        for &i in f {
-            new_index[i as usize] = 0;
-        }
-    }
+    let mut new_index = referenced(vertices.len(), &faces);
     let mut kept = Vec::with_capacity(vertices.len());
     for (i, v) in vertices.iter().enumerate() {
         if new_index[i] != UNUSED {
@@ -399,6 +391,20 @@ pub(crate) fn compact(
         .map(|f| f.map(|i| new_index[i as usize]))
         .collect();
     (kept, faces, dropped)
+}
+
+/// Marks vertices no face uses.
+const UNUSED: u32 = u32::MAX;
+
+/// One entry per vertex: [`UNUSED`], or 0 for a vertex some face uses.
+fn referenced(n: usize, faces: &[[u32; 3]]) -> Vec<u32> {
+    let mut index = vec![UNUSED; n];
+    for f in faces {
+        for &i in f {
+            index[i as usize] = 0;
+        }
+    }
+    index
 }
 
 /// For each vertex, the index of the vertex it is welded to: the first vertex
@@ -696,7 +702,8 @@ mod tests {
         }
     }
 
-    /// In place or copied, compaction gives the same vertices and faces.
+    /// Compaction keeps the referenced vertices in their order and
+    /// renumbers the faces, whether every vertex is used or not.
     #[test]
     fn compact_owned_is_compact() {
         let v: Vec<[f64; 3]> = (0..8).map(|i| [i as f64, 0.5 * i as f64, 1.0]).collect();
@@ -705,7 +712,16 @@ mod tests {
             vec![[1, 3, 5], [5, 3, 7]],
             vec![[7, 2, 4]],
         ] {
-            let want = compact(&v, faces.clone());
+            let mut used: Vec<u32> = faces.iter().flatten().copied().collect();
+            used.sort_unstable();
+            used.dedup();
+            let rank = |i: u32| used.binary_search(&i).unwrap() as u32;
+            let want = (
+                used.iter().map(|&i| v[i as usize]).collect::<Vec<_>>(),
+                faces.iter().map(|f| f.map(rank)).collect::<Vec<_>>(),
+                v.len() - used.len(),
+            );
+            assert_eq!(compact(&v, faces.clone()), want);
             assert_eq!(compact_owned(v.clone(), faces), want);
         }
         let (kept, faces, dropped) = compact_owned(v.clone(), vec![[1, 3, 5], [5, 3, 7]]);
