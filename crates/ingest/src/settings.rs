@@ -26,7 +26,10 @@ use crate::PipelineParams;
 /// 2: symmetric models get a frame of their own, and the simplification
 /// reads grouped coordinates (`heatseek_mesh::resolution`), so most
 /// simplified working meshes changed.
-pub const PIPELINE_REVISION: u32 = 2;
+/// 3: meshes are split at non-manifold vertices and edges before the
+/// working resolution (`heatseek_mesh::nonmanifold`), which changes the
+/// spectrum of every mesh that had one.
+pub const PIPELINE_REVISION: u32 = 3;
 
 /// The settings that determine a shape's stored vectors, with
 /// [`PIPELINE_REVISION`].

@@ -32,6 +32,7 @@ mod format;
 pub mod formats;
 mod load;
 mod mesh;
+pub mod nonmanifold;
 pub mod repair;
 pub mod resolution;
 pub mod shapes;

@@ -5,6 +5,11 @@
 //! Laplacian is built every mesh is brought into a vertex band
 //! [`ResolutionOptions::min_vertices`, `max_vertices`]:
 //!
+//! 0. **split** at non-manifold vertices and edges
+//!    ([`crate::nonmanifold::split_nonmanifold`], with `split_nonmanifold`),
+//!    so that sheets touching in a point or along an edge of three or more
+//!    faces exchange no heat there (the coarser the working mesh, the wider
+//!    such a shortcut would be);
 //! 1. **gaps closed** ([`close_gaps`]): boundary vertices of *different*
 //!    connected components closer than `gap_tolerance` × the bounding-box
 //!    diagonal are welded, so a model exported as pieces (a cut along seams,
@@ -54,6 +59,11 @@ pub struct ResolutionOptions {
     /// heat flows between them as across any edge of that length (a
     /// car's wheels and body, a handle that touches its mug).
     pub bridge_gap: f64,
+    /// Split the mesh at non-manifold vertices and edges before anything
+    /// else, so that faces stay joined only across manifold edges (not on
+    /// meshes simplified by vertex clustering, which rejoins what it
+    /// likes).
+    pub split_nonmanifold: bool,
 }
 
 impl Default for ResolutionOptions {
@@ -63,6 +73,7 @@ impl Default for ResolutionOptions {
             max_vertices: 4000,
             gap_tolerance: 1e-3,
             bridge_gap: 2.0,
+            split_nonmanifold: true,
         }
     }
 }
@@ -81,6 +92,8 @@ pub struct ResolutionReport {
     /// With "+bridged" appended when separate parts were joined by bridge
     /// triangles ([`ResolutionOptions::bridge_gap`]; `components_after`
     /// counts the parts after that):
+    /// and "+split" when non-manifold vertices were split
+    /// ([`ResolutionOptions::split_nonmanifold`]):
     /// "none", "simplified", "simplified_clustered" (vertex clustering to
     /// [`CLUSTER_TO`] × the band's top, then edge collapse), "simplified_sloppy"
     /// (vertex clustering only) or "refined".
@@ -111,11 +124,25 @@ pub fn working_mesh_of(
     let clustered =
         opts.max_vertices > 0 && mesh.vertices.len() > CLUSTER_ABOVE * opts.max_vertices;
     let (canonical, frame) = canonical_frame(mesh, !clustered);
+    // copies are appended and faces keep their order, so a canonical input
+    // stays a deterministic one
+    let (canonical, copies) = if opts.split_nonmanifold && !clustered {
+        crate::nonmanifold::split_nonmanifold(canonical)
+    } else {
+        (canonical, Vec::new())
+    };
+    let split = copies.len();
     // the labels are only needed to close gaps between several components
-    let (labels, components_before) = if components == Some(1) {
+    let (labels, components_split) = if components == Some(1) && split == 0 {
         (Vec::new(), 1)
     } else {
         connected_components(canonical.vertices.len(), &canonical.faces)
+    };
+    // the report counts the input's components, which a split can raise
+    let components_before = match components {
+        _ if split == 0 => components_split,
+        Some(c) => c,
+        None => connected_components(mesh.vertices.len(), &mesh.faces).1,
     };
     let mut report = ResolutionReport {
         vertices_before: mesh.vertices.len(),
@@ -124,8 +151,11 @@ pub fn working_mesh_of(
         action: "none".into(),
         ..Default::default()
     };
-    let mut work = if opts.gap_tolerance > 0.0 && components_before > 1 {
-        let (m, welded) = close_gaps_between(&canonical, opts.gap_tolerance, &labels);
+    let mut work = if opts.gap_tolerance > 0.0 && components_split > 1 {
+        // copies of one vertex stay apart: welding them back would undo
+        // the split (a few faces between adjacent welded vertices can come
+        // off as a part of their own)
+        let (m, welded) = close_gaps_between(&canonical, opts.gap_tolerance, &labels, &copies);
         report.gap_vertices_welded = welded;
         // welded faces point at their representatives: sort them again
         if clustered {
@@ -149,6 +179,9 @@ pub fn working_mesh_of(
     } else if opts.min_vertices > 0 && n < opts.min_vertices {
         work = refine(&work, opts.min_vertices);
         report.action = "refined".into();
+    }
+    if split > 0 {
+        report.action.push_str("+split");
     }
     if opts.bridge_gap > 0.0 {
         let (m, bridges) = bridge_parts(&work, opts.bridge_gap);
@@ -675,12 +708,23 @@ fn find(parent: &mut [u32], mut x: u32) -> u32 {
 /// finer than the tolerance is touched.
 pub fn close_gaps(mesh: &Mesh, tolerance: f64) -> (Mesh, usize) {
     let (label, _) = connected_components(mesh.vertices.len(), &mesh.faces);
-    close_gaps_between(mesh, tolerance, &label)
+    close_gaps_between(mesh, tolerance, &label, &[])
 }
 
-/// [`close_gaps`] given the component `label` of each vertex.
-fn close_gaps_between(mesh: &Mesh, tolerance: f64, label: &[u32]) -> (Mesh, usize) {
+/// [`close_gaps`] given the component `label` of each vertex, never
+/// welding two copies of one vertex: the last `copies.len()` vertices are
+/// copies of the vertices `copies` names (from
+/// [`crate::nonmanifold::split_nonmanifold`]).
+fn close_gaps_between(mesh: &Mesh, tolerance: f64, label: &[u32], copies: &[u32]) -> (Mesh, usize) {
     let n = mesh.vertices.len();
+    let first_copy = n - copies.len();
+    let origin = |v: usize| {
+        if v < first_copy {
+            v
+        } else {
+            copies[v - first_copy] as usize
+        }
+    };
     let tol = tolerance * diagonal(&mesh.vertices);
     if !(tol > 0.0) || n == 0 {
         return (mesh.clone(), 0);
@@ -739,7 +783,11 @@ fn close_gaps_between(mesh: &Mesh, tolerance: f64, label: &[u32]) -> (Mesh, usiz
                     };
                     for &w in list {
                         let w = w as usize;
-                        if w > v && label[w] != label[v] && dist2(p, mesh.vertices[w]) <= tol2 {
+                        if w > v
+                            && label[w] != label[v]
+                            && origin(w) != origin(v)
+                            && dist2(p, mesh.vertices[w]) <= tol2
+                        {
                             let (a, b) = (find(&mut parent, v as u32), find(&mut parent, w as u32));
                             if a != b {
                                 parent[a.max(b) as usize] = a.min(b);

@@ -435,3 +435,91 @@ fn touching_closed_parts_get_one_spectrum_not_two() {
     assert_eq!(q.resolution.components_after, 2);
     assert!(q.spectrum.eigenvalues[1].abs() < 1e-9 * q.spectrum.eigenvalues[2]);
 }
+
+#[test]
+fn a_welded_pinch_is_no_shortcut() {
+    // a capsule bent into a ring whose ends almost meet, and a copy with
+    // vertices of one end welded to the closest ones of the other at their
+    // midpoints (the benchmark's "topology" transformation), no two welded
+    // vertices adjacent: each weld joins two fans of faces in one vertex,
+    // through which the cotangent Laplacian passes heat as across a working
+    // edge, so that the open ring would ring like a closed one
+    let c = capsule(0.35, 8.0, 3);
+    let ring = bent(&c, 8.7 / (2.0 * std::f64::consts::PI - 0.08));
+    let mut adjacent = std::collections::HashSet::new();
+    for f in &c.faces {
+        for k in 0..3 {
+            adjacent.insert((f[k], f[(k + 1) % 3]));
+            adjacent.insert((f[(k + 1) % 3], f[k]));
+        }
+    }
+    let z = |v: u32| c.vertices[v as usize][2];
+    let mut pairs: Vec<(f64, u32, u32)> = Vec::new();
+    for a in (0..c.vertices.len() as u32).filter(|&v| z(v) > 3.5) {
+        for b in (0..c.vertices.len() as u32).filter(|&v| z(v) < -3.5) {
+            let (p, q) = (ring.vertices[a as usize], ring.vertices[b as usize]);
+            let d = (0..3).map(|k| (p[k] - q[k]).powi(2)).sum::<f64>();
+            pairs.push((d, a, b));
+        }
+    }
+    pairs.sort_by(|x, y| x.0.total_cmp(&y.0));
+    let mut welded = ring.clone();
+    let mut used: Vec<u32> = Vec::new();
+    for &(_, a, b) in &pairs {
+        if used.len() == 8 {
+            break;
+        }
+        if used
+            .iter()
+            .any(|&u| u == a || u == b || adjacent.contains(&(u, a)) || adjacent.contains(&(u, b)))
+        {
+            continue;
+        }
+        used.extend([a, b]);
+        let (p, q) = (ring.vertices[a as usize], ring.vertices[b as usize]);
+        welded.vertices[a as usize] = [0, 1, 2].map(|k| 0.5 * (p[k] + q[k]));
+        for f in welded.faces.iter_mut() {
+            for v in f.iter_mut() {
+                if *v == b {
+                    *v = a;
+                }
+            }
+        }
+    }
+    assert_eq!(used.len(), 8);
+    let run = |m: &Mesh, split: bool| {
+        let mut p = params();
+        p.resolution.split_nonmanifold = split;
+        let bytes = write::off(m);
+        process(
+            &Input::bytes(&bytes).named("ring.off"),
+            &LoadOptions::default(),
+            &p,
+        )
+        .unwrap()
+    };
+    let open = run(&ring, true);
+    let split = run(&welded, true);
+    let pinched = run(&welded, false);
+    assert!(
+        split.resolution.action.contains("+split"),
+        "{:?}",
+        split.resolution
+    );
+    assert!(!pinched.resolution.action.contains("+split"));
+    assert!(!open.resolution.action.contains("+split"));
+    assert_eq!(split.resolution.components_after, 1);
+    let change = |p: &heatseek_ingest::Processed| -> f64 {
+        // the largest relative change of λ1..λ6 against the open ring
+        (1..=6)
+            .map(|j| {
+                let (a, b) = (p.spectrum.eigenvalues[j], open.spectrum.eigenvalues[j]);
+                (a - b).abs() / b
+            })
+            .fold(0.0, f64::max)
+    };
+    let (c_split, c_pinched) = (change(&split), change(&pinched));
+    eprintln!("λ1..λ6 change: split {c_split:.4}, pinched {c_pinched:.4}");
+    assert!(c_split < 0.05, "split: {c_split}");
+    assert!(c_pinched > 0.5, "pinched: {c_pinched}");
+}
