@@ -27,8 +27,10 @@ use crate::PipelineParams;
 /// reads grouped coordinates (`heatseek_mesh::resolution`), so most
 /// simplified working meshes changed.
 /// 3: meshes are split at non-manifold vertices and edges before the
-/// working resolution (`heatseek_mesh::nonmanifold`), which changes the
-/// spectrum of every mesh that had one.
+/// working resolution (`heatseek_mesh::nonmanifold`), their holes are
+/// capped (`heatseek_mesh::holes`), and the simplification asks for 8
+/// faces fewer (closed surfaces were simplified twice, to 3,800 vertices):
+/// most working meshes changed.
 pub const PIPELINE_REVISION: u32 = 3;
 
 /// The settings that determine a shape's stored vectors, with

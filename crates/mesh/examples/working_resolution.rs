@@ -29,6 +29,15 @@ fn main() {
         let (simplified, _how) = simplify(&canonical, opts.max_vertices);
         let simplify_s = t.elapsed().as_secs_f64();
         let t = Instant::now();
+        let (split, _) = heatseek_mesh::nonmanifold::split_nonmanifold(canonical.clone());
+        let split_s = t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let (filled, holes) = heatseek_mesh::holes::fill_holes(split, opts.fill_holes);
+        let fill_s = t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let _ = simplify(&filled, opts.max_vertices);
+        let simplify_filled_s = t.elapsed().as_secs_f64();
+        let t = Instant::now();
         let (work, report) = working_mesh(&loaded.mesh, &opts);
         let total_s = t.elapsed().as_secs_f64();
         if let Ok(dir) = std::env::var("WORKING_OUT") {
@@ -41,7 +50,7 @@ fn main() {
             }
         }
         println!(
-            "{path}: {} → {} vertices ({}); load {load_s:.2} s, frame {frame_s:.2} s, simplify {simplify_s:.2} s ({} vertices), working resolution in all {total_s:.2} s",
+            "{path}: {} → {} vertices ({}); load {load_s:.2} s, frame {frame_s:.2} s, simplify {simplify_s:.3} s ({} vertices), split {split_s:.3} s, {holes} holes filled in {fill_s:.3} s, simplify after that {simplify_filled_s:.3} s, working resolution in all {total_s:.3} s",
             loaded.mesh.vertices.len(),
             work.vertices.len(),
             report.action,

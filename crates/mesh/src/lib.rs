@@ -30,6 +30,7 @@ mod digest;
 mod error;
 mod format;
 pub mod formats;
+pub mod holes;
 mod load;
 mod mesh;
 pub mod nonmanifold;

@@ -15,6 +15,10 @@
 //!    diagonal are welded, so a model exported as pieces (a cut along seams,
 //!    parts moved apart by rounding) gets the spectrum of one surface instead
 //!    of one zero eigenvalue and one constant signature per piece;
+//! 1b. **holes capped** ([`crate::holes::fill_holes`], with `fill_holes`):
+//!    boundary loops short against their part's size get a fan, so that a
+//!    hole's rim (where heat piles up under the Neumann condition) does not
+//!    describe the shape; borders, and slits of no area, stay open;
 //! 2. **simplified** above the band ([`simplify`]): quadric-error edge
 //!    collapse (meshoptimizer, with its regularization for well-shaped
 //!    triangles), which keeps boundaries and topology; vertex clustering only
@@ -64,6 +68,10 @@ pub struct ResolutionOptions {
     /// meshes simplified by vertex clustering, which rejoins what it
     /// likes).
     pub split_nonmanifold: bool,
+    /// After gap closing, boundary loops of at most this × √(area of
+    /// their part) are capped ([`crate::holes::fill_holes`]; 0: never), so
+    /// that holes do not describe the shape; longer borders stay open.
+    pub fill_holes: f64,
 }
 
 impl Default for ResolutionOptions {
@@ -74,6 +82,7 @@ impl Default for ResolutionOptions {
             gap_tolerance: 1e-3,
             bridge_gap: 2.0,
             split_nonmanifold: true,
+            fill_holes: 2.0,
         }
     }
 }
@@ -92,8 +101,9 @@ pub struct ResolutionReport {
     /// With "+bridged" appended when separate parts were joined by bridge
     /// triangles ([`ResolutionOptions::bridge_gap`]; `components_after`
     /// counts the parts after that):
-    /// and "+split" when non-manifold vertices were split
-    /// ([`ResolutionOptions::split_nonmanifold`]):
+    /// "+split" when non-manifold vertices were split
+    /// ([`ResolutionOptions::split_nonmanifold`]) and "+filled" when holes
+    /// were capped ([`ResolutionOptions::fill_holes`]):
     /// "none", "simplified", "simplified_clustered" (vertex clustering to
     /// [`CLUSTER_TO`] × the band's top, then edge collapse), "simplified_sloppy"
     /// (vertex clustering only) or "refined".
@@ -166,6 +176,12 @@ pub fn working_mesh_of(
     } else {
         canonical
     };
+    let mut holes = 0;
+    if opts.fill_holes > 0.0 && !clustered {
+        let (m, filled) = crate::holes::fill_holes(work, opts.fill_holes);
+        work = m;
+        holes = filled;
+    }
     // gap closing can take a mesh back under the clustering threshold;
     // `simplify` then collapses it directly, and it needs the order
     if clustered && work.vertices.len() <= CLUSTER_ABOVE * opts.max_vertices {
@@ -182,6 +198,9 @@ pub fn working_mesh_of(
     }
     if split > 0 {
         report.action.push_str("+split");
+    }
+    if holes > 0 {
+        report.action.push_str("+filled");
     }
     if opts.bridge_gap > 0.0 {
         let (m, bridges) = bridge_parts(&work, opts.bridge_gap);
@@ -1183,7 +1202,11 @@ fn collapse(mesh: &Mesh, max_vertices: usize) -> (Mesh, Simplified) {
     let indices: &[u32] = mesh.faces.as_flattened();
     let faces_per_vertex = mesh.faces.len() as f64 / n as f64;
     let mut how = Simplified::Collapsed;
-    let mut target_faces = (faces_per_vertex * max_vertices as f64) as usize;
+    // a closed surface of V vertices has 2V − 4 + 4·genus faces: asking
+    // for faces_per_vertex × max_vertices would leave it a vertex or two
+    // over the band and cost a second simplification (half the time of a
+    // closed mesh's working resolution); eight faces fewer keep it inside
+    let mut target_faces = ((faces_per_vertex * max_vertices as f64) as usize).saturating_sub(8);
     let mut out = mesh.clone();
     for attempt in 0..4 {
         let target = (3 * target_faces.max(4)).min(indices.len());

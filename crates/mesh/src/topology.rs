@@ -111,6 +111,36 @@ impl EdgeFaces {
     }
 }
 
+impl EdgeFaces {
+    /// The boundary edges (used by one face), each as that face runs it
+    /// (from, to), in order of the sorted (lower, higher) vertex pair.
+    pub fn boundary_half_edges(&self) -> Vec<(u32, u32)> {
+        let mut out = Vec::new();
+        for v in 0..self.start.len().saturating_sub(1) {
+            let bucket = &self.half[self.start[v] as usize..self.start[v + 1] as usize];
+            let mut s = 0;
+            while s < bucket.len() {
+                let hi = bucket[s] >> 32;
+                let mut e = s + 1;
+                while e < bucket.len() && bucket[e] >> 32 == hi {
+                    e += 1;
+                }
+                if e - s == 1 {
+                    let (lo, hi) = (v as u32, hi as u32);
+                    // forward: the face runs lower → higher
+                    out.push(if bucket[s] & 1 == 1 {
+                        (lo, hi)
+                    } else {
+                        (hi, lo)
+                    });
+                }
+                s = e;
+            }
+        }
+        out
+    }
+}
+
 /// Iterator of [`EdgeFaces::iter`].
 #[derive(Debug, Clone)]
 pub struct EdgeIter<'a> {
