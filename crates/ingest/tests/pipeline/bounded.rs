@@ -7,7 +7,9 @@
 //!   for every method;
 //! - a shape cut into 5–50 pieces along random seams, the pieces moved
 //!   apart by 1e-4 of the diagonal, finds its unbroken shape among the top
-//!   3, and cut shapes do not find each other by their number of pieces.
+//!   3, and cut shapes do not find each other by their number of pieces;
+//! - a weld that pinches two sheets together in a vertex is split, and
+//!   holes are capped, so that neither changes the low spectrum.
 
 use crate::common::{self, retrain};
 use std::sync::Arc;
@@ -522,4 +524,60 @@ fn a_welded_pinch_is_no_shortcut() {
     eprintln!("λ1..λ6 change: split {c_split:.4}, pinched {c_pinched:.4}");
     assert!(c_split < 0.05, "split: {c_split}");
     assert!(c_pinched > 0.5, "pinched: {c_pinched}");
+}
+
+#[test]
+fn holes_are_capped_so_the_spectrum_is_the_whole_shapes() {
+    // an ellipsoid with holes punched around six vertices (their two rings
+    // of faces removed): with the Neumann condition the rims hold heat and
+    // the low spectrum drops; capped, it is the whole surface's again
+    let whole = ellipsoid(1.0, 0.8, 0.5, 4);
+    let centres: Vec<u32> = (0..6u32).map(|k| 11 + 331 * k).collect();
+    let mut ring: std::collections::HashSet<u32> = centres.iter().copied().collect();
+    for _ in 0..2 {
+        let touching: Vec<u32> = whole
+            .faces
+            .iter()
+            .filter(|f| f.iter().any(|v| ring.contains(v)))
+            .flatten()
+            .copied()
+            .collect();
+        ring.extend(touching);
+    }
+    let mut holed = whole.clone();
+    // the faces with all three corners in the rings go
+    holed.faces.retain(|f| !f.iter().all(|v| ring.contains(v)));
+    assert!(holed.faces.len() < whole.faces.len());
+    let run = |m: &Mesh, fill: f64| {
+        let mut p = params();
+        p.resolution.fill_holes = fill;
+        let bytes = write::off(m);
+        process(
+            &Input::bytes(&bytes).named("e.off"),
+            &LoadOptions::default(),
+            &p,
+        )
+        .unwrap()
+    };
+    let reference = run(&whole, 2.0);
+    let capped = run(&holed, 2.0);
+    let open = run(&holed, 0.0);
+    assert!(
+        capped.resolution.action.contains("+filled"),
+        "{:?}",
+        capped.resolution
+    );
+    assert!(!open.resolution.action.contains("+filled"));
+    let change = |p: &heatseek_ingest::Processed| -> f64 {
+        (1..=8)
+            .map(|j| {
+                let (a, b) = (p.spectrum.eigenvalues[j], reference.spectrum.eigenvalues[j]);
+                (a - b).abs() / b
+            })
+            .fold(0.0, f64::max)
+    };
+    let (c_capped, c_open) = (change(&capped), change(&open));
+    eprintln!("λ1..λ8 change: capped {c_capped:.4}, open {c_open:.4}");
+    assert!(c_capped < 0.01, "capped: {c_capped}");
+    assert!(c_open > 0.03, "open: {c_open}");
 }
