@@ -5,28 +5,30 @@
 //! Laplacian is built every mesh is brought into a vertex band
 //! [`ResolutionOptions::min_vertices`, `max_vertices`]:
 //!
-//! 0. **split** at non-manifold vertices and edges
+//! 1. **split** at non-manifold vertices and edges
 //!    ([`crate::nonmanifold::split_nonmanifold`], with `split_nonmanifold`),
 //!    so that sheets touching in a point or along an edge of three or more
 //!    faces exchange no heat there (the coarser the working mesh, the wider
 //!    such a shortcut would be);
-//! 1. **gaps closed** ([`close_gaps`]): boundary vertices of *different*
+//! 2. **gaps closed** ([`close_gaps`]): boundary vertices of *different*
 //!    connected components closer than `gap_tolerance` × the bounding-box
 //!    diagonal are welded, so a model exported as pieces (a cut along seams,
 //!    parts moved apart by rounding) gets the spectrum of one surface instead
 //!    of one zero eigenvalue and one constant signature per piece;
-//! 1b. **holes capped** ([`crate::holes::fill_holes`], with `fill_holes`):
+//! 3. **holes capped** ([`crate::holes::fill_holes`], with `fill_holes`):
 //!    boundary loops short against their part's size get a fan, so that a
 //!    hole's rim (where heat piles up under the Neumann condition) does not
 //!    describe the shape; borders, and slits of no area, stay open;
-//! 2. **simplified** above the band ([`simplify`]): quadric-error edge
+//! 4. **simplified** above the band ([`simplify`]): quadric-error edge
 //!    collapse (meshoptimizer, with its regularization for well-shaped
 //!    triangles), which keeps boundaries and topology; vertex clustering only
 //!    when collapses cannot reach the target;
-//! 3. **refined** below it ([`refine`]): conforming red–green splits of
+//! 5. **refined** below it ([`refine`]): conforming red–green splits of
 //!    every edge longer than the edge length of a uniform mesh of
 //!    `min_vertices` vertices, so an 8-vertex cube gets a meaningful
-//!    spectrum and its flat faces stay flat.
+//!    spectrum and its flat faces stay flat;
+//! 6. **bridged** ([`bridge_parts`]): parts still separate and close to
+//!    each other are joined by two triangles.
 //!
 //! Only the spectral stage sees this mesh: the stored model, its digest and
 //! its thumbnail stay the original.
