@@ -12,7 +12,7 @@
 // `!(x > 0.0)` is also true for NaN, which these guards must catch.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
-use crate::mesh::triangle_area;
+use crate::mesh::{norm, sub, triangle_area};
 use crate::topology::{connected_components, edge_faces};
 use crate::Mesh;
 
@@ -82,15 +82,15 @@ pub fn fill_holes(mesh: Mesh, fraction: f64) -> (Mesh, usize) {
         if !closed || lp.len() < 3 {
             continue;
         }
-        let length: f64 = (0..lp.len())
-            .map(|k| {
-                let (p, q) = (
-                    vertices[lp[k] as usize],
-                    vertices[lp[(k + 1) % lp.len()] as usize],
-                );
-                ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
-            })
-            .sum();
+        // the loop's edges (p, q) and their lengths
+        let edge = |k: usize| {
+            let (p, q) = (
+                vertices[lp[k] as usize],
+                vertices[lp[(k + 1) % lp.len()] as usize],
+            );
+            (p, q, norm(sub(p, q)))
+        };
+        let length: f64 = (0..lp.len()).map(|k| edge(k).2).sum();
         let area = part_area[label[start] as usize];
         if !(length <= fraction * area.sqrt()) {
             continue;
@@ -99,18 +99,13 @@ pub fn fill_holes(mesh: Mesh, fraction: f64) -> (Mesh, usize) {
         // their two half edges), so that a loop sampled unevenly gets its
         // middle, not the middle of its dense side
         let mut c = [0.0; 3];
-        let mut w = 0.0;
         for k in 0..lp.len() {
-            let (p, q) = (
-                vertices[lp[k] as usize],
-                vertices[lp[(k + 1) % lp.len()] as usize],
-            );
-            let l = ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt();
+            let (p, q, l) = edge(k);
             for d in 0..3 {
                 c[d] += l * (p[d] + q[d]) / 2.0;
             }
-            w += l;
         }
+        let w = length;
         if !(w > 0.0) {
             continue;
         }
@@ -121,10 +116,7 @@ pub fn fill_holes(mesh: Mesh, fraction: f64) -> (Mesh, usize) {
         // A circle encloses L²/4π; caps under a hundredth of that, or with
         // a triangle of none, are left open.
         let fan = |k: usize| {
-            let (p, q) = (
-                vertices[lp[k] as usize],
-                vertices[lp[(k + 1) % lp.len()] as usize],
-            );
+            let (p, q, _) = edge(k);
             triangle_area(p, q, c)
         };
         let cap: f64 = (0..lp.len()).map(fan).sum();
