@@ -105,11 +105,10 @@ pub fn fill_holes(mesh: Mesh, fraction: f64) -> (Mesh, usize) {
                 c[d] += l * (p[d] + q[d]) / 2.0;
             }
         }
-        let w = length;
-        if !(w > 0.0) {
+        if !(length > 0.0) {
             continue;
         }
-        let c = c.map(|x| x / w);
+        let c = c.map(|x| x / length);
         // a loop that encloses (almost) nothing is a slit, not a hole (the
         // two sides of a T-junction, a seam exported twice): a cap would
         // be triangles of no area, on which the Laplacian has no weights.
@@ -167,24 +166,9 @@ mod tests {
         assert_eq!(&f.faces[..m.faces.len()], &m.faces[..]);
         // the caps are oriented like the sphere: its volume is the whole
         // sphere's again (within the caps' flatness)
-        let volume = |m: &Mesh| -> f64 {
-            m.faces
-                .iter()
-                .map(|t| {
-                    let [a, b, c] = t.map(|i| m.vertices[i as usize]);
-                    (a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0])
-                        + a[2] * (b[0] * c[1] - b[1] * c[0]))
-                        / 6.0
-                })
-                .sum()
-        };
-        let whole = volume(&icosphere(1.0, 3));
-        assert!(
-            (volume(&f) - whole).abs() < 1e-3 * whole,
-            "{} {}",
-            volume(&f),
-            whole
-        );
+        let whole = icosphere(1.0, 3).signed_volume();
+        let capped = f.signed_volume();
+        assert!((capped - whole).abs() < 1e-3 * whole, "{capped} {whole}");
     }
 
     #[test]

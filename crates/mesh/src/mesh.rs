@@ -62,6 +62,20 @@ impl Mesh {
         (0..self.faces.len()).map(|f| self.face_area(f)).sum()
     }
 
+    /// The signed volume Σ a·(b × c)/6 over the faces: the enclosed volume
+    /// of a closed surface oriented outwards, negative when it is inside
+    /// out.
+    pub fn signed_volume(&self) -> f64 {
+        self.faces
+            .iter()
+            .map(|f| {
+                let [a, b, c] = f.map(|i| self.vertices[i as usize]);
+                let [x, y, z] = cross(b, c);
+                (a[0] * x + a[1] * y + a[2] * z) / 6.0
+            })
+            .sum()
+    }
+
     /// Axis-aligned bounding box `(min, max)`; `None` for a mesh without vertices.
     pub fn bounding_box(&self) -> Option<([f64; 3], [f64; 3])> {
         bounding_box(&self.vertices)

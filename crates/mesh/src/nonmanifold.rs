@@ -38,7 +38,7 @@ fn find(parent: &mut [u32], mut x: u32) -> u32 {
 ///   untouched)
 ///
 /// Cost: one [`edge_faces`] and a union–find over the 3·#F corners.
-pub fn split_nonmanifold(mesh: Mesh) -> (Mesh, Vec<u32>) {
+pub fn split_nonmanifold(mut mesh: Mesh) -> (Mesh, Vec<u32>) {
     let nf = mesh.faces.len();
     let mut parent: Vec<u32> = (0..3 * nf as u32).collect();
     for e in edge_faces(&mesh.faces).iter() {
@@ -65,7 +65,8 @@ pub fn split_nonmanifold(mesh: Mesh) -> (Mesh, Vec<u32>) {
     let mut vertex_of_root = vec![NONE; 3 * nf];
     let mut first_root = vec![NONE; n];
     let mut copies: Vec<u32> = Vec::new();
-    let mut faces = mesh.faces.clone();
+    // in place: a corner of a vertex's first group keeps its index, so a
+    // mesh with nothing to split is written over with itself
     for c in 0..3 * nf {
         let r = find(&mut parent, c as u32) as usize;
         let v = mesh.faces[c / 3][c % 3];
@@ -78,17 +79,13 @@ pub fn split_nonmanifold(mesh: Mesh) -> (Mesh, Vec<u32>) {
                 (n + copies.len() - 1) as u32
             };
         }
-        faces[c / 3][c % 3] = vertex_of_root[r];
+        mesh.faces[c / 3][c % 3] = vertex_of_root[r];
     }
-    if copies.is_empty() {
-        return (mesh, copies);
-    }
-    let mut vertices = mesh.vertices;
-    vertices.reserve_exact(copies.len());
+    mesh.vertices.reserve_exact(copies.len());
     for &v in &copies {
-        vertices.push(vertices[v as usize]);
+        mesh.vertices.push(mesh.vertices[v as usize]);
     }
-    (Mesh { vertices, faces }, copies)
+    (mesh, copies)
 }
 
 #[cfg(test)]
@@ -96,8 +93,8 @@ mod tests {
     use super::*;
     use crate::topology::{connected_components, MeshStats};
 
-    /// Two tetrahedra: vertices 0–3 and 3–6 (sharing vertex 3 when
-    /// `pinched`), or two sharing the edge 2–3 (`edge`).
+    /// Appends the tetrahedron on `ids` (unit corner at `off`); a vertex id
+    /// already in `out` is shared, not placed again.
     fn tetra(off: [f64; 3], ids: [u32; 4], out: &mut Mesh) {
         let p = [
             [0.0, 0.0, 0.0],
@@ -119,10 +116,7 @@ mod tests {
 
     #[test]
     fn a_pinch_vertex_gets_one_copy_per_fan() {
-        let mut m = Mesh {
-            vertices: Vec::new(),
-            faces: Vec::new(),
-        };
+        let mut m = Mesh::default();
         tetra([0.0; 3], [0, 1, 2, 3], &mut m);
         // the second tetrahedron's first corner is the first one's apex
         tetra([0.0, 0.0, 1.0], [3, 4, 5, 6], &mut m);
@@ -147,10 +141,7 @@ mod tests {
 
     #[test]
     fn a_shared_edge_is_split_and_a_manifold_mesh_is_left_alone() {
-        let mut m = Mesh {
-            vertices: Vec::new(),
-            faces: Vec::new(),
-        };
+        let mut m = Mesh::default();
         tetra([0.0; 3], [0, 1, 2, 3], &mut m);
         let (same, copies) = split_nonmanifold(m.clone());
         assert!(copies.is_empty());

@@ -438,6 +438,34 @@ fn touching_closed_parts_get_one_spectrum_not_two() {
     assert!(q.spectrum.eigenvalues[1].abs() < 1e-9 * q.spectrum.eigenvalues[2]);
 }
 
+/// `m` through the pipeline with the test parameters as `adjust` leaves
+/// them.
+fn processed_with(m: &Mesh, adjust: impl Fn(&mut PipelineParams)) -> heatseek_ingest::Processed {
+    let mut p = params();
+    adjust(&mut p);
+    let bytes = write::off(m);
+    process(
+        &Input::bytes(&bytes).named("m.off"),
+        &LoadOptions::default(),
+        &p,
+    )
+    .unwrap()
+}
+
+/// The largest relative change of λ1..λk of `p` against `reference`.
+fn largest_change(
+    p: &heatseek_ingest::Processed,
+    reference: &heatseek_ingest::Processed,
+    k: usize,
+) -> f64 {
+    (1..=k)
+        .map(|j| {
+            let (a, b) = (p.spectrum.eigenvalues[j], reference.spectrum.eigenvalues[j]);
+            (a - b).abs() / b
+        })
+        .fold(0.0, f64::max)
+}
+
 #[test]
 fn a_welded_pinch_is_no_shortcut() {
     // a capsule bent into a ring whose ends almost meet, and a copy with
@@ -489,17 +517,7 @@ fn a_welded_pinch_is_no_shortcut() {
         }
     }
     assert_eq!(used.len(), 8);
-    let run = |m: &Mesh, split: bool| {
-        let mut p = params();
-        p.resolution.split_nonmanifold = split;
-        let bytes = write::off(m);
-        process(
-            &Input::bytes(&bytes).named("ring.off"),
-            &LoadOptions::default(),
-            &p,
-        )
-        .unwrap()
-    };
+    let run = |m: &Mesh, split: bool| processed_with(m, |p| p.resolution.split_nonmanifold = split);
     let open = run(&ring, true);
     let split = run(&welded, true);
     let pinched = run(&welded, false);
@@ -511,16 +529,10 @@ fn a_welded_pinch_is_no_shortcut() {
     assert!(!pinched.resolution.action.contains("+split"));
     assert!(!open.resolution.action.contains("+split"));
     assert_eq!(split.resolution.components_after, 1);
-    let change = |p: &heatseek_ingest::Processed| -> f64 {
-        // the largest relative change of λ1..λ6 against the open ring
-        (1..=6)
-            .map(|j| {
-                let (a, b) = (p.spectrum.eigenvalues[j], open.spectrum.eigenvalues[j]);
-                (a - b).abs() / b
-            })
-            .fold(0.0, f64::max)
-    };
-    let (c_split, c_pinched) = (change(&split), change(&pinched));
+    let (c_split, c_pinched) = (
+        largest_change(&split, &open, 6),
+        largest_change(&pinched, &open, 6),
+    );
     eprintln!("λ1..λ6 change: split {c_split:.4}, pinched {c_pinched:.4}");
     assert!(c_split < 0.05, "split: {c_split}");
     assert!(c_pinched > 0.5, "pinched: {c_pinched}");
@@ -548,17 +560,7 @@ fn holes_are_capped_so_the_spectrum_is_the_whole_shapes() {
     // the faces with all three corners in the rings go
     holed.faces.retain(|f| !f.iter().all(|v| ring.contains(v)));
     assert!(holed.faces.len() < whole.faces.len());
-    let run = |m: &Mesh, fill: f64| {
-        let mut p = params();
-        p.resolution.fill_holes = fill;
-        let bytes = write::off(m);
-        process(
-            &Input::bytes(&bytes).named("e.off"),
-            &LoadOptions::default(),
-            &p,
-        )
-        .unwrap()
-    };
+    let run = |m: &Mesh, fill: f64| processed_with(m, |p| p.resolution.fill_holes = fill);
     let reference = run(&whole, 2.0);
     let capped = run(&holed, 2.0);
     let open = run(&holed, 0.0);
@@ -568,15 +570,10 @@ fn holes_are_capped_so_the_spectrum_is_the_whole_shapes() {
         capped.resolution
     );
     assert!(!open.resolution.action.contains("+filled"));
-    let change = |p: &heatseek_ingest::Processed| -> f64 {
-        (1..=8)
-            .map(|j| {
-                let (a, b) = (p.spectrum.eigenvalues[j], reference.spectrum.eigenvalues[j]);
-                (a - b).abs() / b
-            })
-            .fold(0.0, f64::max)
-    };
-    let (c_capped, c_open) = (change(&capped), change(&open));
+    let (c_capped, c_open) = (
+        largest_change(&capped, &reference, 8),
+        largest_change(&open, &reference, 8),
+    );
     eprintln!("λ1..λ8 change: capped {c_capped:.4}, open {c_open:.4}");
     assert!(c_capped < 0.01, "capped: {c_capped}");
     assert!(c_open > 0.03, "open: {c_open}");

@@ -205,20 +205,8 @@ fn gltf_node_transform_is_applied_and_mirroring_keeps_orientation() {
     assert!((loaded.stats.area - area).abs() / area < 1e-5);
     // Orientation: the mirror would turn the sphere inside out unless the
     // loader reverses the winding, which it must.
-    assert!(signed_volume(&loaded.mesh) > 0.0);
-    assert!(signed_volume(&sphere) > 0.0);
-}
-
-fn signed_volume(m: &Mesh) -> f64 {
-    m.faces
-        .iter()
-        .map(|f| {
-            let [a, b, c] = f.map(|i| m.vertices[i as usize]);
-            (a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0])
-                + a[2] * (b[0] * c[1] - b[1] * c[0]))
-                / 6.0
-        })
-        .sum()
+    assert!(loaded.mesh.signed_volume() > 0.0);
+    assert!(sphere.signed_volume() > 0.0);
 }
 
 #[test]
@@ -345,7 +333,7 @@ fn messy_soup_is_repaired_and_reported() {
     assert_eq!(m.report.duplicate_faces, 1);
     assert_eq!(m.report.degenerate_faces, 1);
     assert_eq!(m.report.flipped_faces, sphere.faces.len() / 2);
-    assert!(signed_volume(&m.mesh).abs() > 1.0, "consistently oriented");
+    assert!(m.mesh.signed_volume().abs() > 1.0, "consistently oriented");
     assert_eq!(m.stats.boundary_edges, 0);
 }
 
