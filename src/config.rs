@@ -181,6 +181,16 @@ mod tests {
             }
             other => panic!("{other:?}"),
         }
+        // The log signature's own time scales where its table leaves them
+        // out (not the paper's, which a [pipeline.signature.hks] table gets).
+        std::fs::write(&path, "[pipeline.signature.log_hks]\nscales = 8\n").unwrap();
+        let c = Config::load_with_env(Some(&path), []).unwrap();
+        match c.pipeline.signature {
+            heatseek_descriptor::SignatureParams::LogHks(h) => {
+                assert_eq!((h.scales, h.t0, h.alpha), (8, 512.0, 1.32))
+            }
+            other => panic!("{other:?}"),
+        }
         let typo = [("HEATSEEK_PIPELINE__EIGENPAIR".to_string(), "1".to_string())];
         assert!(Config::load_with_env(None, typo).is_err());
     }

@@ -23,14 +23,48 @@ pub enum SignatureParams {
     Wks(WksParams),
     /// log K_t(x, x) at the HKS time scales, without eq. 4's normalization
     /// (heatseek's default; see [`log_heat_kernel_signature`]). Last, so
-    /// that stored values of the other variants keep their tag.
+    /// that stored values of the other variants keep their tag. Its time
+    /// scales default to [`HksParams::log_default`] where a configuration
+    /// leaves them out.
+    #[serde(deserialize_with = "log_hks_params")]
     LogHks(HksParams),
 }
 
 impl Default for SignatureParams {
     fn default() -> Self {
-        SignatureParams::LogHks(HksParams::default())
+        SignatureParams::LogHks(HksParams::log_default())
     }
+}
+
+/// Reads the parameters of [`SignatureParams::LogHks`] with the log
+/// signature's own defaults for missing fields. The same three fields in
+/// the same order as [`HksParams`], so a stored value (postcard, which
+/// reads fields by position) decodes as before.
+fn log_hks_params<'de, D: serde::Deserializer<'de>>(d: D) -> Result<HksParams, D::Error> {
+    fn t0() -> f64 {
+        HksParams::log_default().t0
+    }
+    fn alpha() -> f64 {
+        HksParams::log_default().alpha
+    }
+    fn scales() -> usize {
+        HksParams::log_default().scales
+    }
+    #[derive(serde::Deserialize)]
+    struct Fields {
+        #[serde(default = "t0")]
+        t0: f64,
+        #[serde(default = "alpha")]
+        alpha: f64,
+        #[serde(default = "scales")]
+        scales: usize,
+    }
+    let f = <Fields as serde::Deserialize>::deserialize(d)?;
+    Ok(HksParams {
+        t0: f.t0,
+        alpha: f.alpha,
+        scales: f.scales,
+    })
 }
 
 impl SignatureParams {
@@ -65,6 +99,22 @@ impl Default for HksParams {
 }
 
 impl HksParams {
+    /// The time scales of heatseek's default signature (the log HKS): the
+    /// paper's α and number of scales from t0 = 512 instead of 1024. Half
+    /// the paper's first time is more local (heat spreads over about
+    /// √(4t) ≈ 45 instead of 64 on a shape of area A0 = 2e4, whose side is
+    /// about 141), which on the benchmark it was chosen on lowered FPR at
+    /// FNR = 1% from 6.4% to 4.1% and FPR at 0.1% from 13.7% to 7.2%, EER
+    /// within the vocabulary seeds' spread (README, retrieval quality,
+    /// third pass). A large cut (a fifth of the shape gone) is matched a
+    /// little worse: the more local signature tells the cut's rim apart.
+    pub fn log_default() -> Self {
+        HksParams {
+            t0: 512.0,
+            ..HksParams::default()
+        }
+    }
+
     pub fn times(&self) -> Vec<f64> {
         (0..self.scales)
             .map(|i| self.t0 * self.alpha.powi(i as i32))

@@ -105,7 +105,8 @@ pub enum LibraryError {
         "the store's current vocabulary was trained on the signature {store}, but the \
          configuration asks for {config}: new shapes would be encoded under words of another \
          signature. Set [pipeline.signature] to the store's (stores made before heatseek \
-         switched its default to the log-HKS need `[pipeline.signature.hks]`), or ingest into \
+         switched its default to the log-HKS need `[pipeline.signature.hks]`, those made \
+         before its t0 became 512 `[pipeline.signature.log_hks] t0 = 1024`), or ingest into \
          a new data directory"
     )]
     SignatureMismatch { store: String, config: String },

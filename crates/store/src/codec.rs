@@ -48,3 +48,30 @@ pub(crate) fn encoding_key(version: u32, id: u64) -> [u8; 12] {
     k[4..].copy_from_slice(&id.to_be_bytes());
     k
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use heatseek_descriptor::{HksParams, SignatureParams};
+
+    #[test]
+    fn a_stored_log_hks_signature_keeps_its_layout() {
+        // Vocabularies and summaries store their signature. The log HKS's
+        // parameters are read with defaults of their own in configuration
+        // files; the stored bytes must stay the variant tag (3), t0, α (two
+        // little-endian f64) and the number of scales (varint), as stores
+        // written by earlier builds hold them.
+        let sig = SignatureParams::LogHks(HksParams {
+            t0: 1024.0,
+            alpha: 1.32,
+            scales: 6,
+        });
+        let mut want = vec![7u8, 3];
+        want.extend_from_slice(&1024.0f64.to_le_bytes());
+        want.extend_from_slice(&1.32f64.to_le_bytes());
+        want.push(6);
+        assert_eq!(encode(7, &sig).unwrap(), want);
+        let back: SignatureParams = decode(7, "signature", &want).unwrap();
+        assert_eq!(back, sig);
+    }
+}
