@@ -106,8 +106,8 @@ impl HksParams {
     /// about 141), which on the benchmark it was chosen on lowered FPR at
     /// FNR = 1% from 6.4% to 4.1% and FPR at 0.1% from 13.7% to 7.2%, EER
     /// within the vocabulary seeds' spread (README, retrieval quality,
-    /// third pass). A large cut (a fifth of the shape gone) is matched a
-    /// little worse: the more local signature tells the cut's rim apart.
+    /// third pass). Shapes with a fifth cut off are matched a little worse
+    /// than at 1024, on all three benchmarks of that study.
     pub fn log_default() -> Self {
         HksParams {
             t0: 512.0,
