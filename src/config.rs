@@ -276,5 +276,20 @@ mod tests {
         assert_eq!(c.mesh.max_faces, LoadOptions::default().max_faces);
         std::fs::write(&path, "[mesh]\nmax_vertice = 10\n").unwrap();
         assert!(Config::load(Some(&path)).is_err());
+        // The tables of the descriptor's parameters too: a misspelt key
+        // would otherwise leave its default in place without a word.
+        for (table, key) in [
+            ("vocabulary", "word = 64"),
+            ("pipeline.summary", "point = 128"),
+            ("pipeline.signature.log_hks", "scale = 8"),
+            ("pipeline.signature.hks", "t = 512"),
+            ("pipeline.signature.si_hks", "frequency = 8"),
+            ("pipeline.signature.wks", "energy = 50"),
+        ] {
+            std::fs::write(&path, format!("[{table}]\n{key}\n")).unwrap();
+            let e = Config::load(Some(&path)).expect_err(table);
+            let field = key.split(' ').next().unwrap();
+            assert!(format!("{e:#}").contains(field), "{table}: {e:#}");
+        }
     }
 }

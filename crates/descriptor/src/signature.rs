@@ -51,6 +51,7 @@ fn log_hks_params<'de, D: serde::Deserializer<'de>>(d: D) -> Result<HksParams, D
         HksParams::log_default().scales
     }
     #[derive(serde::Deserialize)]
+    #[serde(deny_unknown_fields)]
     struct Fields {
         #[serde(default = "t0")]
         t0: f64,
@@ -81,7 +82,7 @@ impl SignatureParams {
 /// HKS time scales t_i = t0·α^(i−1), i = 1..scales (the paper: t0 = 1024,
 /// α = 1.32, 6 scales, so t = 1024 … ≈ 4100, on shapes of area A0).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct HksParams {
     pub t0: f64,
     pub alpha: f64,
@@ -128,7 +129,7 @@ impl HksParams {
 /// Fourier transform removes the shift. The first `frequencies` magnitudes
 /// are kept.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct SiHksParams {
     pub alpha: f64,
     pub tau_min: f64,
@@ -152,7 +153,7 @@ impl Default for SiHksParams {
 /// WKS: `energies` log-energies spread evenly over [log λ_1, log λ_k], each a
 /// Gaussian band of width `variance_factor` × the spacing.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct WksParams {
     pub energies: usize,
     pub variance_factor: f64,

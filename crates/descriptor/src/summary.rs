@@ -22,7 +22,7 @@ use crate::{
 };
 
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct SummaryParams {
     /// S, the number of micro-clusters.
     pub points: usize,

@@ -23,7 +23,7 @@ pub enum SigmaRule {
 
 /// Training parameters.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct VocabularyParams {
     /// V, the number of geometric words.
     pub words: usize,
