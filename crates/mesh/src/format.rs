@@ -126,7 +126,9 @@ pub fn detect_format(
 
 /// Guesses a format from content alone.
 pub fn sniff(bytes: &[u8]) -> Option<Format> {
-    if bytes.starts_with(b"glTF") {
+    // A GLB written out as base64 is still a GLB, so that its error can
+    // say what it is.
+    if bytes.starts_with(b"glTF") || crate::formats::gltf::is_base64_glb(bytes) {
         return Some(Format::Glb);
     }
     if bytes.len() >= 84 {

@@ -2,6 +2,7 @@
 //! loader must give: used by this crate's tests and by the server's tests,
 //! which send every one of them over HTTP.
 
+use base64::Engine as _;
 use serde_json::{json, Value};
 
 use crate::shapes::icosphere;
@@ -166,6 +167,7 @@ pub fn broken_inputs() -> Vec<Case> {
         case("GLB garbage after the magic (a length it does not have)", "x.glb", b"glTF\x02\x00\x00\x00garbage-garbage-garbage".to_vec(), "truncated_file"),
         case("GLB header declares a length under 12 bytes", "x.glb", b"glTF\x02\x00\x00\x00\x05\x00\x00\x00{}".to_vec(), "malformed_file"),
         case("GLB truncated", "x.glb", glb[..glb.len() / 2].to_vec(), "truncated_file"),
+        case("GLB written out as base64 text", "x.glb", base64::engine::general_purpose::STANDARD.encode(&glb), "malformed_file"),
         case("glTF JSON truncated", "x.gltf", gltf[..gltf.len() / 2].to_string(), "truncated_file"),
         case("glTF external buffer in an upload", "x.gltf", external, "external_reference"),
         case("glTF deeply nested nodes", "x.glb", deep, "nesting_too_deep"),

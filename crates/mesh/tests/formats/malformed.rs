@@ -56,6 +56,40 @@ fn a_wrong_guess_says_what_the_content_looks_like() {
 }
 
 #[test]
+fn a_glb_sent_as_base64_text_is_named_so() {
+    use base64::Engine;
+    let glb = write::glb(&icosphere(1.0, 1), &GltfOptions::default());
+    let text = base64::engine::general_purpose::STANDARD.encode(&glb);
+    let load_glb = |bytes: &[u8]| {
+        load(&Input::bytes(bytes).named("x.glb"), &LoadOptions::default()).unwrap_err()
+    };
+    for bytes in [
+        text.clone(),
+        format!("data:model/gltf-binary;base64,{text}"),
+        format!("\n{text}\n"),
+    ] {
+        let err = load_glb(bytes.as_bytes());
+        assert_eq!(err.code(), "malformed_file");
+        assert!(err.to_string().contains("base64"), "{err}");
+    }
+    // Without a name, the content is recognized as such.
+    let err = load(&Input::bytes(text.as_bytes()), &LoadOptions::default()).unwrap_err();
+    assert!(err.to_string().contains("base64"), "{err}");
+    // Other text that is not a GLB gets the plain message.
+    let err = load_glb(b"Z2xVRg not quite");
+    assert!(!err.to_string().contains("base64"), "{err}");
+    // The decoded bytes load.
+    let decoded = base64::engine::general_purpose::STANDARD
+        .decode(text.as_bytes())
+        .unwrap();
+    assert!(load(
+        &Input::bytes(&decoded).named("x.glb"),
+        &LoadOptions::default()
+    )
+    .is_ok());
+}
+
+#[test]
 fn configured_limits_are_enforced_in_every_format() {
     let sphere = icosphere(1.0, 2);
     let tight = LoadOptions {

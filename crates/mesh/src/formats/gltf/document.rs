@@ -172,7 +172,13 @@ pub(super) fn parse_document(format: Format, bytes: &[u8]) -> Result<Parsed<'_>,
         return Err(MeshError::malformed(
             format,
             Location::Byte(0),
-            "a GLB file starts with the magic `glTF`",
+            if is_base64_glb(bytes) {
+                "a GLB file starts with the magic `glTF`; this one is a GLB written out \
+                 as base64 text (it starts with `Z2xURg`, the magic in base64): decode \
+                 it (`base64 -d`) and send the bytes"
+            } else {
+                "a GLB file starts with the magic `glTF`"
+            },
         ));
     } else {
         (bytes, None)
@@ -193,6 +199,23 @@ pub(super) fn parse_document(format: Format, bytes: &[u8]) -> Result<Parsed<'_>,
             Err(json_error(format, e.path().to_string(), e.inner()))
         }
     }
+}
+
+/// Whether `bytes` are the base64 text of a GLB, bare or as a data URI
+/// (`data:model/gltf-binary;base64,…`): found among real files saved from
+/// web pages under a `.glb` name.
+pub(crate) fn is_base64_glb(bytes: &[u8]) -> bool {
+    let text = bytes.trim_ascii_start();
+    let text = match text.strip_prefix(b"data:") {
+        Some(uri) => match uri.iter().take(256).position(|&c| c == b',') {
+            Some(comma) => &uri[comma + 1..],
+            None => return false,
+        },
+        None => text,
+    };
+    // "glTF" followed by any byte whose top two bits are clear (the
+    // version, 2, is): base64 encodes those 6 × 6 bits as `Z2xURg`.
+    text.starts_with(b"Z2xURg")
 }
 
 /// The `asset.version` of a document that does not deserialize as 2.0.

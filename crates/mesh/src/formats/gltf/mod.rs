@@ -38,6 +38,7 @@ mod reader;
 mod transform;
 
 pub use declared::{declared_size, DeclaredSize};
+pub(crate) use document::is_base64_glb;
 pub use embed::embed_external_buffers;
 pub use extensions::GEOMETRY_EXTENSIONS;
 
