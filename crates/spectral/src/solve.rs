@@ -295,23 +295,48 @@ impl Found {
     }
 }
 
+/// Relative gap below which two computed eigenvalues count as one cluster
+/// for placing τ: copies of one eigenvalue (identical parts of a model)
+/// differ by rounding, and near-copies (parts joined by a bridge) by 1e-7
+/// relative at the working resolution; distinct eigenvalues of a mesh are
+/// 1e-4 to 1e-2 apart relative.
+const MIN_TAU_GAP: f64 = 1e-6;
+
 /// Picks τ for the inertia check: the largest relative gap λ[g] − λ[g−1]
 /// with k ≤ g ≤ min(c − 1, k + extra); returns (g, τ, relative gap).
+///
+/// When every gap of that window is below [`MIN_TAU_GAP`] (the window lies
+/// inside a cluster: seven identical parts give eigenvalues of
+/// multiplicity 21 to 35), τ there would sit within rounding of
+/// eigenvalues, where the LDLᵀ count is not reliable (counts one off the
+/// computed ones by 3 to 10 were seen): τ goes to the first gap past the
+/// window that is not, if the computed eigenvalues have one.
 fn pick_tau(lambda: &[f64], k: usize, extra: usize) -> Option<(usize, f64, f64)> {
     let c = lambda.len();
     if c <= k {
         return None;
     }
-    let mut best: Option<(usize, f64, f64)> = None;
-    for g in k..=(c - 1).min(k + extra) {
+    let at = |g: usize| {
         let lo = lambda[g - 1];
         let hi = lambda[g];
         let rel = (hi - lo) / hi.abs().max(lo.abs()).max(f64::MIN_POSITIVE);
-        if best.is_none_or(|b| rel > b.2) {
-            best = Some((g, 0.5 * (lo + hi), rel));
+        (g, 0.5 * (lo + hi), rel)
+    };
+    let last = (c - 1).min(k + extra);
+    let mut best: Option<(usize, f64, f64)> = None;
+    for g in k..=last {
+        let here = at(g);
+        if best.is_none_or(|b| here.2 > b.2) {
+            best = Some(here);
         }
     }
-    best
+    match best {
+        Some(b) if b.2 < MIN_TAU_GAP => (last + 1..c)
+            .map(at)
+            .find(|here| here.2 >= MIN_TAU_GAP)
+            .or(best),
+        other => other,
+    }
 }
 
 /// Unknowns below which a solve runs on one thread whatever it asks for

@@ -3,7 +3,7 @@
 #![allow(clippy::needless_range_loop)] // index loops mirror the math
 
 use crate::common::{assert_basis, assert_quality, solve};
-use crate::common::{icosphere, rectangle, torus};
+use crate::common::{icosphere, rectangle, torus, union};
 use heatseek_spectral::factor::Pencil;
 use heatseek_spectral::inertia::count_below;
 use heatseek_spectral::{
@@ -358,6 +358,55 @@ fn inertia_detects_and_recovers_missed_pairs() {
     for i in 0..k {
         assert!(
             (b.eigenvalues[i] - d.eigenvalues[i]).abs() <= 1e-10 * d.eigenvalues[i].abs().max(1.0)
+        );
+    }
+}
+
+#[test]
+fn identical_parts_with_many_fold_eigenvalues_verify() {
+    // Seven identical spheres apart (a model of repeated parts, as the
+    // Khronos sample InterpolationTest is at the working resolution): every
+    // eigenvalue of one sphere comes seven times over its own 3-, 4- or
+    // 5-fold icosahedral multiplicity, clusters of up to 35 equal values,
+    // wider than the window after the k-th where τ of the inertia check is
+    // looked for. A τ placed in a rounding-size gap inside a cluster is
+    // within rounding of eigenvalues, where the LDLᵀ count is not reliable.
+    let one = icosphere(2); // 162 vertices
+    let mut mesh = one.clone();
+    for i in 1..7 {
+        mesh = union(&mesh, &one, [3.0 * i as f64, 0.0, 0.0]);
+    }
+    let (v, f) = mesh;
+    let lopts = LaplacianOptions::default();
+    let k = 130;
+    let (_, b, r) = solve(
+        &v,
+        &f,
+        &lopts,
+        k,
+        EigenOptions {
+            method: Method::Krylov,
+            ..Default::default()
+        },
+    );
+    assert_quality(&r);
+    let (_, d, _) = solve(
+        &v,
+        &f,
+        &lopts,
+        k,
+        EigenOptions {
+            method: Method::Dense,
+            ..Default::default()
+        },
+    );
+    assert_eq!(b.eigenvalues.iter().filter(|l| l.abs() < 1e-8).count(), 7);
+    for i in 0..k {
+        assert!(
+            (b.eigenvalues[i] - d.eigenvalues[i]).abs() <= 1e-9 * d.eigenvalues[i].abs().max(1.0),
+            "λ_{i}: {} against {}",
+            b.eigenvalues[i],
+            d.eigenvalues[i]
         );
     }
 }
