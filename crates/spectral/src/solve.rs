@@ -367,6 +367,9 @@ pub fn solve_eigen(
     let t_total = Instant::now();
     let (lower, diag, mut m) = lb.active_problem();
     let n = m.len();
+    if let Some(solved) = solve_by_components(lb, &lower, &diag, &m, opts, t_total)? {
+        return Ok(solved);
+    }
     // No more threads than the cores other work leaves idle (see `load`),
     // and one thread for small problems: below `PARALLEL_MIN_UNKNOWNS` the
     // two column groups of a block solve and the split products cost more
@@ -721,9 +724,26 @@ pub fn solve_eigen(
     rep.verified =
         rep.inertia_below == rep.computed_below && pairs_pass && rep.orthonormality <= 1e-10;
 
-    // sign convention, then pad to all vertices
-    let nv = lb.n_vertices();
-    let mut full = Mat::<f64>::zeros(nv, k);
+    let full = signed_and_padded(lb, phi.as_ref());
+    rep.total_s = rep.assembly_s + t_total.elapsed().as_secs_f64();
+    Ok((
+        Eigenbasis {
+            eigenvalues,
+            eigenvectors: full,
+            mass: lb.mass.clone(),
+        },
+        rep,
+    ))
+}
+
+/// The sign convention (the entry of largest magnitude of each column
+/// positive), then the active rows padded to all vertices of `lb` (zero
+/// rows at removed Dirichlet boundary vertices).
+///
+/// Input: `phi` #active by k. Output: #V by k.
+fn signed_and_padded(lb: &LaplaceBeltrami, phi: MatRef<'_, f64>) -> Mat<f64> {
+    let (n, k) = (phi.nrows(), phi.ncols());
+    let mut full = Mat::<f64>::zeros(lb.n_vertices(), k);
     for c in 0..k {
         let mut best = 0usize;
         let mut bv = -1.0f64;
@@ -739,15 +759,316 @@ pub fn solve_eigen(
             full[(lb.active[i], c)] = s * phi[(i, c)];
         }
     }
+    full
+}
+
+/// Components up to this many unknowns are solved completely (all their
+/// eigenpairs, densely) when a problem is split into its components.
+const DENSE_COMPONENT: usize = 400;
+
+/// Connected components of the graph of L's off-diagonal entries.
+///
+/// Input: `lower` n by n lower-triangular CSC. Output: the component of each
+/// unknown (numbered in order of their smallest unknown) and their count.
+fn components_of(lower: &faer::sparse::SparseColMat<usize, f64>) -> (Vec<usize>, usize) {
+    let n = lower.nrows();
+    let mut parent: Vec<usize> = (0..n).collect();
+    fn root(parent: &mut [usize], mut x: usize) -> usize {
+        while parent[x] != x {
+            parent[x] = parent[parent[x]];
+            x = parent[x];
+        }
+        x
+    }
+    let cp = lower.symbolic().col_ptr();
+    let ri = lower.symbolic().row_idx();
+    for j in 0..n {
+        for &i in &ri[cp[j]..cp[j + 1]] {
+            if i != j {
+                let (a, b) = (root(&mut parent, i), root(&mut parent, j));
+                if a != b {
+                    parent[a.max(b)] = a.min(b);
+                }
+            }
+        }
+    }
+    let mut id = vec![usize::MAX; n];
+    let mut count = 0;
+    let mut comp = vec![0usize; n];
+    for (x, c) in comp.iter_mut().enumerate() {
+        let r = root(&mut parent, x);
+        if id[r] == usize::MAX {
+            id[r] = count;
+            count += 1;
+        }
+        *c = id[r];
+    }
+    (comp, count)
+}
+
+/// The eigenproblem of one component: the unknowns `unknowns` (active
+/// numbering of `lb`) as a problem of their own, all of them active.
+fn component_problem(
+    lb: &LaplaceBeltrami,
+    unknowns: &[usize],
+) -> Result<LaplaceBeltrami, SpectralError> {
+    let vertices: Vec<usize> = unknowns.iter().map(|&a| lb.active[a]).collect();
+    let mut local = vec![usize::MAX; lb.n_vertices()];
+    for (l, &v) in vertices.iter().enumerate() {
+        local[v] = l;
+    }
+    let st = &lb.stiffness;
+    let cp = st.symbolic().col_ptr();
+    let ri = st.symbolic().row_idx();
+    let val = st.val();
+    let mut triplets = Vec::new();
+    for (lj, &v) in vertices.iter().enumerate() {
+        for p in cp[v]..cp[v + 1] {
+            let li = local[ri[p]];
+            if li != usize::MAX {
+                triplets.push(faer::sparse::Triplet::new(li, lj, val[p]));
+            }
+        }
+    }
+    let nc = vertices.len();
+    let stiffness = faer::sparse::SparseColMat::try_new_from_triplets(nc, nc, &triplets)
+        .map_err(|e| SpectralError::Factorization(format!("component matrix: {e:?}")))?;
+    Ok(LaplaceBeltrami {
+        stiffness,
+        mass: vertices.iter().map(|&v| lb.mass[v]).collect(),
+        boundary: vertices.iter().map(|&v| lb.boundary[v]).collect(),
+        boundary_condition: lb.boundary_condition,
+        mass_kind: lb.mass_kind,
+        active: (0..nc).collect(),
+        report: Default::default(),
+    })
+}
+
+/// A problem of several components (a model of separate parts) is solved
+/// component by component: L and M are block diagonal, so the spectrum is
+/// the union of the components' spectra, exactly. One joint Krylov run
+/// would instead see every eigenvalue as often as there are identical
+/// parts (a scene of 500 cubes: a 500-fold zero and 1,500-fold clusters,
+/// 601 pairs wanted) and find at most a block of copies per run: 46 s and
+/// 132 restarts for that scene, against milliseconds for 500 dense 8 × 8
+/// problems. Components of up to [`DENSE_COMPONENT`] unknowns are solved
+/// completely; a larger one for k + guard pairs, or for as many as lie
+/// below the (k + guard)-th eigenvalue of the small ones plus the guard when
+/// the small ones have that many. The merged pairs are checked like a joint
+/// solve's: LDLᵀ inertia of the whole pencil at a τ below which every
+/// component's list is complete, residuals and M-orthonormality on the
+/// whole pencil.
+///
+/// Only for the automatic method with a fixed count (an explicit method,
+/// the adaptive count, slices or the testing hook keep the joint solve).
+/// Returns `None` for a connected problem, or when the components cannot
+/// place τ after the k-th pair (the joint solve then runs).
+fn solve_by_components(
+    lb: &LaplaceBeltrami,
+    lower: &faer::sparse::SparseColMat<usize, f64>,
+    diag: &[usize],
+    m: &[f64],
+    opts: &EigenOptions,
+    t_total: Instant,
+) -> Result<Option<(Eigenbasis, SolveReport)>, SpectralError> {
+    let k = match opts.count {
+        EigenCount::Fixed(k) => k,
+        EigenCount::Adaptive { .. } => return Ok(None),
+    };
+    if opts.method != Method::Auto || opts.slices > 1 || opts.debug_drop_pairs > 0 {
+        return Ok(None);
+    }
+    let n = m.len();
+    if k == 0 || k > n {
+        return Ok(None);
+    }
+    let (comp, count) = components_of(lower);
+    if count < 2 {
+        return Ok(None);
+    }
+    let mut members: Vec<Vec<usize>> = vec![Vec::new(); count];
+    for (x, &c) in comp.iter().enumerate() {
+        members[c].push(x);
+    }
+    let guard = if opts.guard > 0 { opts.guard } else { 8 };
+    let want = (k + guard).min(n);
+    let sub_opts = |kc: usize, method: Method| EigenOptions {
+        count: EigenCount::Fixed(kc),
+        method,
+        ..*opts
+    };
+    let mut rep = SolveReport {
+        n,
+        n_vertices: lb.n_vertices(),
+        method: "components",
+        assembly_s: lb.report.assembly_s,
+        clamped_cotangents: lb.report.clamped_cotangents,
+        degenerate_faces: lb.report.degenerate_faces,
+        ..Default::default()
+    };
+    // (λ, component, column) of every computed pair, and per component
+    // its basis and whether its list is complete (every eigenvalue).
+    let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
+    let mut bases: Vec<Option<Eigenbasis>> = vec![None; count];
+    let mut residuals: Vec<Vec<f64>> = vec![Vec::new(); count];
+    let mut complete_below = f64::INFINITY;
+    let mut all_verified = true;
+    let mut absorb = |c: usize,
+                      basis: Eigenbasis,
+                      r: SolveReport,
+                      complete: bool,
+                      pairs: &mut Vec<(f64, usize, usize)>,
+                      rep: &mut SolveReport,
+                      complete_below: &mut f64| {
+        all_verified &= r.verified;
+        rep.threads = rep.threads.max(r.threads);
+        rep.factor_s += r.factor_s;
+        rep.solve_s += r.solve_s;
+        rep.solve_op_s += r.solve_op_s;
+        rep.solve_orth_s += r.solve_orth_s;
+        rep.solve_qr_s += r.solve_qr_s;
+        rep.solve_rr_s += r.solve_rr_s;
+        rep.solve_restart_s += r.solve_restart_s;
+        rep.reprojections += r.reprojections;
+        rep.verify_s += r.verify_s;
+        rep.iterations += r.iterations;
+        rep.krylov_runs += r.krylov_runs;
+        rep.recoveries += r.recoveries;
+        rep.refinements += r.refinements;
+        rep.solves += r.solves;
+        rep.block = rep.block.max(r.block);
+        rep.max_basis = rep.max_basis.max(r.max_basis);
+        rep.factor_nnz += r.factor_nnz;
+        rep.supernodal_solve |= r.supernodal_solve;
+        // A pair of one part is a pair of the whole pencil with the same
+        // residual (L and M are block diagonal), and pairs of different
+        // parts are exactly M-orthogonal (disjoint supports): the parts'
+        // own checks are the whole problem's.
+        rep.backward_error = rep.backward_error.max(r.backward_error);
+        rep.componentwise_backward_error = rep
+            .componentwise_backward_error
+            .max(r.componentwise_backward_error);
+        rep.orthonormality = rep.orthonormality.max(r.orthonormality);
+        residuals[c] = r.pair_residuals;
+        if !complete {
+            // copies of its largest computed eigenvalue may be missing
+            if let Some(&last) = basis.eigenvalues.last() {
+                *complete_below = complete_below.min(last);
+            }
+        }
+        pairs.extend(
+            basis
+                .eigenvalues
+                .iter()
+                .enumerate()
+                .map(|(j, &l)| (l, c, j)),
+        );
+        bases[c] = Some(basis);
+    };
+    // the small components first: their complete spectra bound what the
+    // large ones must deliver
+    let small: Vec<usize> = (0..count)
+        .filter(|&c| members[c].len() <= DENSE_COMPONENT)
+        .collect();
+    let large: Vec<usize> = (0..count)
+        .filter(|&c| members[c].len() > DENSE_COMPONENT)
+        .collect();
+    for &c in &small {
+        let sub = component_problem(lb, &members[c])?;
+        let nc = members[c].len();
+        let (basis, r) = solve_eigen(&sub, &sub_opts(nc, Method::Dense))?;
+        absorb(c, basis, r, true, &mut pairs, &mut rep, &mut complete_below);
+    }
+    let bound = {
+        let mut l: Vec<f64> = pairs.iter().map(|p| p.0).collect();
+        l.sort_by(f64::total_cmp);
+        l.get(want.saturating_sub(1)).copied()
+    };
+    for &c in &large {
+        let sub = component_problem(lb, &members[c])?;
+        let nc = members[c].len();
+        // k + 1 of its own (its solve adds its own guard pairs to place its
+        // τ, then returns these): with the small parts' zero eigenvalues
+        // below, the merged list holds more than k pairs below its
+        // (k + 1)-th
+        let mut kc = (k + 1).min(nc);
+        if let Some(b) = bound {
+            let (sl, sd, sm) = sub.active_problem();
+            let pencil = Pencil::new(sl, sd, sm)?;
+            if let Some(i) = count_below(&pencil, b, par_of(opts.threads.max(1))) {
+                kc = kc.min((i.negative + guard).max(1));
+            }
+        }
+        let (basis, r) = solve_eigen(&sub, &sub_opts(kc, Method::Auto))?;
+        absorb(
+            c,
+            basis,
+            r,
+            kc == nc,
+            &mut pairs,
+            &mut rep,
+            &mut complete_below,
+        );
+    }
+    pairs.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
+    // pairs below `complete_below` are all the pencil's there
+    let usable = pairs.iter().take_while(|p| p.0 < complete_below).count();
+    let lambda: Vec<f64> = pairs[..usable].iter().map(|p| p.0).collect();
+    let tv = Instant::now();
+    let par = par_of(opts.threads.max(1));
+    let pencil = Pencil::new(lower.clone(), diag.to_vec(), m.to_vec())?;
+    match pick_tau(&lambda, k, guard) {
+        Some((g, tau, _)) => {
+            let inertia = count_below(&pencil, tau, par).ok_or_else(|| {
+                SpectralError::Verification(format!("LDLᵀ at τ = {tau:e} failed"))
+            })?;
+            if inertia.negative != g {
+                // Not seen in the tests or corpora; the joint solve, with
+                // its recoveries, then runs on the whole problem.
+                return Ok(None);
+            }
+            rep.tau = inertia.tau;
+            rep.inertia_below = inertia.negative;
+            rep.computed_below = g;
+        }
+        None if usable == n && n == k => {
+            rep.tau = f64::INFINITY;
+            rep.inertia_below = n;
+            rep.computed_below = n;
+        }
+        None => return Ok(None),
+    }
+    // the k smallest, as columns of the whole problem
+    let mut phi = Mat::<f64>::zeros(n, k);
+    for (col, &(_, c, j)) in pairs[..k].iter().enumerate() {
+        let b = bases[c].as_ref().expect("every component was solved");
+        for (l, &x) in members[c].iter().enumerate() {
+            phi[(x, col)] = b.eigenvectors[(l, j)];
+        }
+    }
+    let eigenvalues: Vec<f64> = pairs[..k].iter().map(|p| p.0).collect();
+    rep.pair_residuals = pairs[..k]
+        .iter()
+        .map(|&(_, c, j)| residuals[c][j])
+        .collect();
+    rep.residual = rep.pair_residuals.iter().cloned().fold(0.0, f64::max);
+    rep.verify_s += tv.elapsed().as_secs_f64();
+    rep.k = k;
+    rep.slices = 1;
+    // every part verified its own pairs (residuals or componentwise
+    // backward errors, orthonormality, its own inertia count)
+    rep.verified =
+        all_verified && rep.inertia_below == rep.computed_below && rep.orthonormality <= 1e-10;
+    let full = signed_and_padded(lb, phi.as_ref());
     rep.total_s = rep.assembly_s + t_total.elapsed().as_secs_f64();
-    Ok((
+    Ok(Some((
         Eigenbasis {
             eigenvalues,
             eigenvectors: full,
             mass: lb.mass.clone(),
         },
         rep,
-    ))
+    )))
 }
 
 /// One slice's eigenvalues, Euclidean y-vectors and Krylov statistics.

@@ -7,7 +7,8 @@ use crate::common::{icosphere, rectangle, torus, union};
 use heatseek_spectral::factor::Pencil;
 use heatseek_spectral::inertia::count_below;
 use heatseek_spectral::{
-    solve_eigen, EigenCount, EigenOptions, LaplaceBeltrami, LaplacianOptions, Method, SpectralError,
+    solve_eigen, EigenCount, EigenOptions, LaplaceBeltrami, LaplacianOptions, Method, SolveReport,
+    SpectralError,
 };
 
 fn jitter(v: &mut [[f64; 3]], amount: f64, seed: u64) {
@@ -409,6 +410,79 @@ fn identical_parts_with_many_fold_eigenvalues_verify() {
             d.eigenvalues[i]
         );
     }
+}
+
+/// Solves `mesh` with the automatic method (split into its parts) and
+/// densely as one problem, and compares the two.
+fn parts_against_dense(
+    mesh: &(Vec<[f64; 3]>, Vec<[u32; 3]>),
+    lopts: &LaplacianOptions,
+    k: usize,
+) -> SolveReport {
+    let (v, f) = mesh;
+    let (_, b, r) = solve(v, f, lopts, k, EigenOptions::default());
+    assert_eq!(r.method, "components");
+    assert_quality(&r);
+    assert_basis(&b);
+    let (_, d, _) = solve(
+        v,
+        f,
+        lopts,
+        k,
+        EigenOptions {
+            method: Method::Dense,
+            ..Default::default()
+        },
+    );
+    for i in 0..k {
+        assert!(
+            (b.eigenvalues[i] - d.eigenvalues[i]).abs() <= 1e-9 * d.eigenvalues[i].abs().max(1.0),
+            "λ_{i}: {} against {}",
+            b.eigenvalues[i],
+            d.eigenvalues[i]
+        );
+    }
+    // each column lives on one part and is an eigenvector of the whole
+    // pencil (the residuals above are the whole problem's)
+    r
+}
+
+#[test]
+fn a_model_of_separate_parts_is_solved_part_by_part() {
+    let lopts = LaplacianOptions::default();
+    // seven identical parts, every one small enough to be solved completely
+    let one = icosphere(2);
+    let mut spheres = one.clone();
+    for i in 1..7 {
+        spheres = union(&spheres, &one, [3.0 * i as f64, 0.0, 0.0]);
+    }
+    let r = parts_against_dense(&spheres, &lopts, 130);
+    assert_eq!(r.krylov_runs, 0, "all parts dense: {r:?}");
+    // one large part (642 unknowns, by Krylov, its count bounded by the
+    // small parts' spectra) and thirty small ones of another size
+    let mut mixed = icosphere(3);
+    let small = icosphere(1);
+    for i in 0..30 {
+        let mut part = small.clone();
+        let s = 0.3 + 0.02 * i as f64;
+        part.0
+            .iter_mut()
+            .for_each(|p| p.iter_mut().for_each(|x| *x *= s));
+        mixed = union(&mixed, &part, [3.0 + i as f64, 0.0, 0.0]);
+    }
+    let r = parts_against_dense(&mixed, &lopts, 130);
+    assert!(r.krylov_runs >= 1, "the large part by Krylov: {r:?}");
+    // Dirichlet: parts with their boundary vertices removed
+    let dirichlet = LaplacianOptions {
+        boundary: heatseek_spectral::BoundaryCondition::Dirichlet,
+        ..Default::default()
+    };
+    let plate = rectangle(1.0, 1.0, 12, 12);
+    let mut plates = plate.clone();
+    for i in 1..4 {
+        plates = union(&plates, &plate, [2.0 * i as f64, 0.0, 0.0]);
+    }
+    parts_against_dense(&plates, &dirichlet, 60);
 }
 
 #[test]
