@@ -973,10 +973,21 @@ fn solve_by_components(
     let large: Vec<usize> = (0..count)
         .filter(|&c| members[c].len() > DENSE_COMPONENT)
         .collect();
+    let mut zeros = 0usize;
     for &c in &small {
         let sub = component_problem(lb, &members[c])?;
         let nc = members[c].len();
         let (basis, r) = solve_eigen(&sub, &sub_opts(nc, Method::Dense))?;
+        // its zero eigenvalue (a part without a Dirichlet boundary) is
+        // among the smallest of the whole problem whatever the large parts
+        // hold
+        let l = &basis.eigenvalues;
+        if l.first()
+            .zip(l.last())
+            .is_some_and(|(&a, &z)| a.abs() <= 1e-9 * z.abs())
+        {
+            zeros += 1;
+        }
         absorb(c, basis, r, true, &mut pairs, &mut rep, &mut complete_below);
     }
     let bound = {
@@ -984,14 +995,15 @@ fn solve_by_components(
         l.sort_by(f64::total_cmp);
         l.get(want.saturating_sub(1)).copied()
     };
+
     for &c in &large {
         let sub = component_problem(lb, &members[c])?;
         let nc = members[c].len();
-        // k + 1 of its own (its solve adds its own guard pairs to place its
-        // τ, then returns these): with the small parts' zero eigenvalues
-        // below, the merged list holds more than k pairs below its
-        // (k + 1)-th
-        let mut kc = (k + 1).min(nc);
+        // enough that the merged list holds k + guard + 1 pairs below this
+        // part's last (τ's whole window) with the small parts' zeros: a
+        // part next to 3,000 specks of dust needs about k − 3,000 + guard,
+        // not k
+        let mut kc = (want + 2).saturating_sub(zeros).clamp(1, nc);
         if let Some(b) = bound {
             let (sl, sd, sm) = sub.active_problem();
             let pencil = Pencil::new(sl, sd, sm)?;
