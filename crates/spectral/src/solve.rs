@@ -641,7 +641,15 @@ pub fn solve_eigen(
     }
     if use_dense {
         let tv = Instant::now();
-        if let Some((g, tau, _)) = pick_tau(&found.lambda, k, guard) {
+        if found.lambda.len() == n {
+            // the whole spectrum was computed: nothing can be missing
+            // below any τ (and with a cluster that fills it, as ten
+            // identical one-unknown parts under Dirichlet give, there is
+            // no gap to place one in)
+            rep.inertia_below = n;
+            rep.computed_below = n;
+            rep.tau = f64::INFINITY;
+        } else if let Some((g, tau, _)) = pick_tau(&found.lambda, k, guard) {
             if let Some(inertia) = count_below(&pencil, tau, par) {
                 rep.tau = inertia.tau;
                 rep.inertia_below = inertia.negative;
@@ -1028,9 +1036,15 @@ fn solve_by_components(
     let lambda: Vec<f64> = pairs[..usable].iter().map(|p| p.0).collect();
     let tv = Instant::now();
     let par = par_of(opts.threads.max(1));
-    let pencil = Pencil::new(lower.clone(), diag.to_vec(), m.to_vec())?;
     match pick_tau(&lambda, k, guard) {
+        // every part solved completely: the merged list is the spectrum
+        _ if usable == n => {
+            rep.tau = f64::INFINITY;
+            rep.inertia_below = n;
+            rep.computed_below = n;
+        }
         Some((g, tau, _)) => {
+            let pencil = Pencil::new(lower.clone(), diag.to_vec(), m.to_vec())?;
             let inertia = count_below(&pencil, tau, par).ok_or_else(|| {
                 SpectralError::Verification(format!("LDLᵀ at τ = {tau:e} failed"))
             })?;
@@ -1042,11 +1056,6 @@ fn solve_by_components(
             rep.tau = inertia.tau;
             rep.inertia_below = inertia.negative;
             rep.computed_below = g;
-        }
-        None if usable == n && n == k => {
-            rep.tau = f64::INFINITY;
-            rep.inertia_below = n;
-            rep.computed_below = n;
         }
         None => return Ok(None),
     }

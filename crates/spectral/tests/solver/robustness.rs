@@ -483,6 +483,28 @@ fn a_model_of_separate_parts_is_solved_part_by_part() {
         plates = union(&plates, &plate, [2.0 * i as f64, 0.0, 0.0]);
     }
     parts_against_dense(&plates, &dirichlet, 60);
+    // ten identical parts of one unknown each under Dirichlet (a hexagon
+    // fan around one interior vertex): the whole spectrum is one value,
+    // so there is no gap for τ; computed completely, nothing is missing
+    let fan = (
+        std::iter::once([0.0, 0.0, 0.0])
+            .chain((0..6).map(|i| {
+                let a = i as f64 * std::f64::consts::PI / 3.0;
+                [a.cos(), a.sin(), 0.0]
+            }))
+            .collect::<Vec<_>>(),
+        (0..6u32)
+            .map(|i| [0, 1 + i, 1 + (i + 1) % 6])
+            .collect::<Vec<_>>(),
+    );
+    let mut fans = fan.clone();
+    for i in 1..10 {
+        fans = union(&fans, &fan, [5.0 * i as f64, 0.0, 0.0]);
+    }
+    for k in [5, 10] {
+        let r = parts_against_dense(&fans, &dirichlet, k);
+        assert_eq!((r.inertia_below, r.computed_below), (10, 10));
+    }
 }
 
 #[test]
