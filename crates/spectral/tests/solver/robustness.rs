@@ -372,56 +372,35 @@ fn identical_parts_with_many_fold_eigenvalues_verify() {
     // wider than the window after the k-th where τ of the inertia check is
     // looked for. A τ placed in a rounding-size gap inside a cluster is
     // within rounding of eigenvalues, where the LDLᵀ count is not reliable.
+    // One joint Krylov run (the automatic method splits the parts).
     let one = icosphere(2); // 162 vertices
     let mut mesh = one.clone();
     for i in 1..7 {
         mesh = union(&mesh, &one, [3.0 * i as f64, 0.0, 0.0]);
     }
-    let (v, f) = mesh;
-    let lopts = LaplacianOptions::default();
-    let k = 130;
-    let (_, b, r) = solve(
-        &v,
-        &f,
-        &lopts,
-        k,
-        EigenOptions {
-            method: Method::Krylov,
-            ..Default::default()
-        },
-    );
-    assert_quality(&r);
-    let (_, d, _) = solve(
-        &v,
-        &f,
-        &lopts,
-        k,
-        EigenOptions {
-            method: Method::Dense,
-            ..Default::default()
-        },
-    );
+    let (_, b) = against_dense(&mesh, &LaplacianOptions::default(), 130, Method::Krylov);
     assert_eq!(b.eigenvalues.iter().filter(|l| l.abs() < 1e-8).count(), 7);
-    for i in 0..k {
-        assert!(
-            (b.eigenvalues[i] - d.eigenvalues[i]).abs() <= 1e-9 * d.eigenvalues[i].abs().max(1.0),
-            "λ_{i}: {} against {}",
-            b.eigenvalues[i],
-            d.eigenvalues[i]
-        );
-    }
 }
 
-/// Solves `mesh` with the automatic method (split into its parts) and
-/// densely as one problem, and compares the two.
-fn parts_against_dense(
+/// Solves `mesh` with `method` and densely as one problem, checks the first
+/// and compares the two.
+fn against_dense(
     mesh: &(Vec<[f64; 3]>, Vec<[u32; 3]>),
     lopts: &LaplacianOptions,
     k: usize,
-) -> SolveReport {
+    method: Method,
+) -> (SolveReport, heatseek_spectral::Eigenbasis) {
     let (v, f) = mesh;
-    let (_, b, r) = solve(v, f, lopts, k, EigenOptions::default());
-    assert_eq!(r.method, "components");
+    let (_, b, r) = solve(
+        v,
+        f,
+        lopts,
+        k,
+        EigenOptions {
+            method,
+            ..Default::default()
+        },
+    );
     assert_quality(&r);
     assert_basis(&b);
     let (_, d, _) = solve(
@@ -442,8 +421,19 @@ fn parts_against_dense(
             d.eigenvalues[i]
         );
     }
-    // each column lives on one part and is an eigenvector of the whole
-    // pencil (the residuals above are the whole problem's)
+    (r, b)
+}
+
+/// The automatic method on a model of separate parts: solved part by part
+/// (the residuals checked are then the parts', which are the whole
+/// pencil's), against the dense solve of the whole.
+fn parts_against_dense(
+    mesh: &(Vec<[f64; 3]>, Vec<[u32; 3]>),
+    lopts: &LaplacianOptions,
+    k: usize,
+) -> SolveReport {
+    let (r, _) = against_dense(mesh, lopts, k, Method::Auto);
+    assert_eq!(r.method, "components");
     r
 }
 
