@@ -438,6 +438,38 @@ fn touching_closed_parts_get_one_spectrum_not_two() {
     assert!(q.spectrum.eigenvalues[1].abs() < 1e-9 * q.spectrum.eigenvalues[2]);
 }
 
+#[test]
+fn a_scene_of_many_separate_identical_parts_is_verified() {
+    // 300 icosahedra far apart (3,600 vertices, inside the band, too far
+    // for bridges): 300 zero eigenvalues and every other one 300 times
+    // over, the case the part-by-part solve is for
+    let one = heatseek_mesh::shapes::icosphere(0.5, 0);
+    let mut m = Mesh::default();
+    for i in 0..300u32 {
+        let base = m.vertices.len() as u32;
+        let at = [(i % 20) as f64 * 4.0, (i / 20) as f64 * 4.0, 0.0];
+        m.vertices.extend(
+            one.vertices
+                .iter()
+                .map(|p| [p[0] + at[0], p[1] + at[1], p[2] + at[2]]),
+        );
+        m.faces
+            .extend(one.faces.iter().map(|f| f.map(|x| x + base)));
+    }
+    let p = processed_with(&m, |_| {});
+    assert_eq!(p.resolution.components_after, 300, "{:?}", p.resolution);
+    assert!(p.spectrum_info.verified, "{:?}", p.spectrum_info);
+    let ev = &p.spectrum.eigenvalues;
+    // Shape DNA's 100 after one zero per part
+    assert_eq!(ev.len(), 100 + 300 + 1);
+    let zeros = ev
+        .iter()
+        .filter(|l| l.abs() < 1e-9 * ev[ev.len() - 1])
+        .count();
+    assert_eq!(zeros, 300);
+    assert!(ev[300] > 1e-3 * ev[ev.len() - 1]);
+}
+
 /// `m` through the pipeline with the test parameters as `adjust` leaves
 /// them.
 fn processed_with(m: &Mesh, adjust: impl Fn(&mut PipelineParams)) -> heatseek_ingest::Processed {
