@@ -860,12 +860,15 @@ fn component_problem(
 /// 601 pairs wanted) and find at most a block of copies per run: 46 s and
 /// 132 restarts for that scene, against milliseconds for 500 dense 8 × 8
 /// problems. Components of up to [`DENSE_COMPONENT`] unknowns are solved
-/// completely; a larger one for k + guard pairs, or for as many as lie
-/// below the (k + guard)-th eigenvalue of the small ones plus the guard when
-/// the small ones have that many. The merged pairs are checked like a joint
-/// solve's: LDLᵀ inertia of the whole pencil at a τ below which every
-/// component's list is complete, residuals and M-orthonormality on the
-/// whole pencil.
+/// completely; a larger one for k + guard + 2 pairs less the small ones'
+/// zero eigenvalues, or for as many as lie below the (k + guard)-th
+/// eigenvalue of the small ones plus the guard when the small ones have
+/// that many and that is fewer. Each component's solve is verified as any
+/// solve is; its pairs are pairs of the whole pencil with the same
+/// residuals, and pairs of different components are exactly M-orthogonal.
+/// The merged list is checked by the LDLᵀ inertia of the whole pencil at a
+/// τ below which every component's list is complete (not needed when every
+/// component was solved completely).
 ///
 /// Only for the automatic method with a fixed count (an explicit method,
 /// the adaptive count, slices or the testing hook keep the joint solve).
@@ -1003,7 +1006,6 @@ fn solve_by_components(
         l.sort_by(f64::total_cmp);
         l.get(want.saturating_sub(1)).copied()
     };
-
     for &c in &large {
         let sub = component_problem(lb, &members[c])?;
         let nc = members[c].len();
