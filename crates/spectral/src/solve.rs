@@ -236,6 +236,39 @@ pub struct SolveReport {
 }
 
 impl SolveReport {
+    /// Adds one part's solve to a part-by-part report: its counts and
+    /// timings, and its checks (a pair of one part is a pair of the whole
+    /// pencil with the same residual, since L and M are block diagonal,
+    /// and pairs of different parts are exactly M-orthogonal, so the parts'
+    /// own checks are the whole problem's).
+    fn add_part(&mut self, r: &SolveReport) {
+        self.verified &= r.verified;
+        self.threads = self.threads.max(r.threads);
+        self.factor_s += r.factor_s;
+        self.solve_s += r.solve_s;
+        self.solve_op_s += r.solve_op_s;
+        self.solve_orth_s += r.solve_orth_s;
+        self.solve_qr_s += r.solve_qr_s;
+        self.solve_rr_s += r.solve_rr_s;
+        self.solve_restart_s += r.solve_restart_s;
+        self.reprojections += r.reprojections;
+        self.verify_s += r.verify_s;
+        self.iterations += r.iterations;
+        self.krylov_runs += r.krylov_runs;
+        self.recoveries += r.recoveries;
+        self.refinements += r.refinements;
+        self.solves += r.solves;
+        self.block = self.block.max(r.block);
+        self.max_basis = self.max_basis.max(r.max_basis);
+        self.factor_nnz += r.factor_nnz;
+        self.supernodal_solve |= r.supernodal_solve;
+        self.backward_error = self.backward_error.max(r.backward_error);
+        self.componentwise_backward_error = self
+            .componentwise_backward_error
+            .max(r.componentwise_backward_error);
+        self.orthonormality = self.orthonormality.max(r.orthonormality);
+    }
+
     /// Adds one Krylov run's counts and timings.
     fn add_krylov_run(&mut self, res: &crate::lanczos::KrylovResult) {
         self.iterations += res.restarts;
@@ -367,9 +400,6 @@ pub fn solve_eigen(
     let t_total = Instant::now();
     let (lower, diag, mut m) = lb.active_problem();
     let n = m.len();
-    if let Some(solved) = solve_by_components(lb, &lower, &diag, &m, opts, t_total)? {
-        return Ok(solved);
-    }
     // No more threads than the cores other work leaves idle (see `load`),
     // and one thread for small problems: below `PARALLEL_MIN_UNKNOWNS` the
     // two column groups of a block solve and the split products cost more
@@ -381,6 +411,10 @@ pub fn solve_eigen(
         crate::load::threads_available(opts.threads.max(1))
     };
     let opts = &EigenOptions { threads, ..*opts };
+    // (with the threads the cores leave, for its whole-pencil inertia)
+    if let Some(solved) = solve_by_components(lb, &lower, &diag, &m, opts, t_total)? {
+        return Ok(solved);
+    }
     let par = par_of(threads);
     // Scale-free: the pencil is solved with M rescaled to unit total area
     // (cotangent weights are dimensionless, so L needs nothing). Eigenvalues
@@ -908,104 +942,37 @@ fn solve_by_components(
         method,
         ..*opts
     };
-    let mut rep = SolveReport {
-        n,
-        n_vertices: lb.n_vertices(),
-        method: "components",
-        assembly_s: lb.report.assembly_s,
-        clamped_cotangents: lb.report.clamped_cotangents,
-        degenerate_faces: lb.report.degenerate_faces,
-        ..Default::default()
-    };
-    // (λ, component, column) of every computed pair, and per component
-    // its basis and whether its list is complete (every eigenvalue).
-    let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
-    let mut bases: Vec<Option<Eigenbasis>> = vec![None; count];
-    let mut residuals: Vec<Vec<f64>> = vec![Vec::new(); count];
-    let mut complete_below = f64::INFINITY;
-    let mut all_verified = true;
-    let mut absorb = |c: usize,
-                      basis: Eigenbasis,
-                      r: SolveReport,
-                      complete: bool,
-                      pairs: &mut Vec<(f64, usize, usize)>,
-                      rep: &mut SolveReport,
-                      complete_below: &mut f64| {
-        all_verified &= r.verified;
-        rep.threads = rep.threads.max(r.threads);
-        rep.factor_s += r.factor_s;
-        rep.solve_s += r.solve_s;
-        rep.solve_op_s += r.solve_op_s;
-        rep.solve_orth_s += r.solve_orth_s;
-        rep.solve_qr_s += r.solve_qr_s;
-        rep.solve_rr_s += r.solve_rr_s;
-        rep.solve_restart_s += r.solve_restart_s;
-        rep.reprojections += r.reprojections;
-        rep.verify_s += r.verify_s;
-        rep.iterations += r.iterations;
-        rep.krylov_runs += r.krylov_runs;
-        rep.recoveries += r.recoveries;
-        rep.refinements += r.refinements;
-        rep.solves += r.solves;
-        rep.block = rep.block.max(r.block);
-        rep.max_basis = rep.max_basis.max(r.max_basis);
-        rep.factor_nnz += r.factor_nnz;
-        rep.supernodal_solve |= r.supernodal_solve;
-        // A pair of one part is a pair of the whole pencil with the same
-        // residual (L and M are block diagonal), and pairs of different
-        // parts are exactly M-orthogonal (disjoint supports): the parts'
-        // own checks are the whole problem's.
-        rep.backward_error = rep.backward_error.max(r.backward_error);
-        rep.componentwise_backward_error = rep
-            .componentwise_backward_error
-            .max(r.componentwise_backward_error);
-        rep.orthonormality = rep.orthonormality.max(r.orthonormality);
-        residuals[c] = r.pair_residuals;
-        if !complete {
-            // copies of its largest computed eigenvalue may be missing
-            if let Some(&last) = basis.eigenvalues.last() {
-                *complete_below = complete_below.min(last);
-            }
-        }
-        pairs.extend(
-            basis
-                .eigenvalues
-                .iter()
-                .enumerate()
-                .map(|(j, &l)| (l, c, j)),
-        );
-        bases[c] = Some(basis);
-    };
     // the small components first: their complete spectra bound what the
-    // large ones must deliver
-    let small: Vec<usize> = (0..count)
-        .filter(|&c| members[c].len() <= DENSE_COMPONENT)
-        .collect();
-    let large: Vec<usize> = (0..count)
-        .filter(|&c| members[c].len() > DENSE_COMPONENT)
-        .collect();
-    let mut zeros = 0usize;
+    // large ones must deliver. Per component: its basis, its report, and
+    // whether its list is complete (every eigenvalue).
+    let mut parts: Vec<Option<(Eigenbasis, SolveReport, bool)>> = vec![None; count];
+    let (small, large): (Vec<usize>, Vec<usize>) =
+        (0..count).partition(|&c| members[c].len() <= DENSE_COMPONENT);
     for &c in &small {
         let sub = component_problem(lb, &members[c])?;
         let nc = members[c].len();
         let (basis, r) = solve_eigen(&sub, &sub_opts(nc, Method::Dense))?;
-        // its zero eigenvalue (a part without a Dirichlet boundary) is
-        // among the smallest of the whole problem whatever the large parts
-        // hold
-        let l = &basis.eigenvalues;
-        if l.first()
-            .zip(l.last())
-            .is_some_and(|(&a, &z)| a.abs() <= 1e-9 * z.abs())
-        {
-            zeros += 1;
-        }
-        absorb(c, basis, r, true, &mut pairs, &mut rep, &mut complete_below);
+        parts[c] = Some((basis, r, true));
     }
+    let solved_small = || small.iter().filter_map(|&c| parts[c].as_ref());
     let bound = {
-        let mut l: Vec<f64> = pairs.iter().map(|p| p.0).collect();
+        let mut l: Vec<f64> = solved_small()
+            .flat_map(|(b, _, _)| b.eigenvalues.iter().copied())
+            .collect();
         l.sort_by(f64::total_cmp);
         l.get(want.saturating_sub(1)).copied()
     };
+    // a small part's zero eigenvalue (a part without a Dirichlet boundary)
+    // is among the smallest of the whole problem whatever the large parts
+    // hold
+    let zeros = solved_small()
+        .filter(|(b, _, _)| {
+            let l = &b.eigenvalues;
+            l.first()
+                .zip(l.last())
+                .is_some_and(|(&a, &z)| a.abs() <= 1e-9 * z.abs())
+        })
+        .count();
     for &c in &large {
         let sub = component_problem(lb, &members[c])?;
         let nc = members[c].len();
@@ -1022,14 +989,36 @@ fn solve_by_components(
             }
         }
         let (basis, r) = solve_eigen(&sub, &sub_opts(kc, Method::Auto))?;
-        absorb(
-            c,
-            basis,
-            r,
-            kc == nc,
-            &mut pairs,
-            &mut rep,
-            &mut complete_below,
+        parts[c] = Some((basis, r, kc == nc));
+    }
+    let mut rep = SolveReport {
+        n,
+        n_vertices: lb.n_vertices(),
+        method: "components",
+        assembly_s: lb.report.assembly_s,
+        clamped_cotangents: lb.report.clamped_cotangents,
+        degenerate_faces: lb.report.degenerate_faces,
+        verified: true,
+        ..Default::default()
+    };
+    // (λ, component, column) of every computed pair
+    let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
+    let mut complete_below = f64::INFINITY;
+    for (c, part) in parts.iter().enumerate() {
+        let (basis, r, complete) = part.as_ref().expect("every component was solved");
+        rep.add_part(r);
+        if !complete {
+            // copies of its largest computed eigenvalue may be missing
+            if let Some(&last) = basis.eigenvalues.last() {
+                complete_below = complete_below.min(last);
+            }
+        }
+        pairs.extend(
+            basis
+                .eigenvalues
+                .iter()
+                .enumerate()
+                .map(|(j, &l)| (l, c, j)),
         );
     }
     pairs.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
@@ -1064,7 +1053,7 @@ fn solve_by_components(
     // the k smallest, as columns of the whole problem
     let mut phi = Mat::<f64>::zeros(n, k);
     for (col, &(_, c, j)) in pairs[..k].iter().enumerate() {
-        let b = bases[c].as_ref().expect("every component was solved");
+        let b = &parts[c].as_ref().expect("every component was solved").0;
         for (l, &x) in members[c].iter().enumerate() {
             phi[(x, col)] = b.eigenvectors[(l, j)];
         }
@@ -1072,7 +1061,7 @@ fn solve_by_components(
     let eigenvalues: Vec<f64> = pairs[..k].iter().map(|p| p.0).collect();
     rep.pair_residuals = pairs[..k]
         .iter()
-        .map(|&(_, c, j)| residuals[c][j])
+        .map(|&(_, c, j)| parts[c].as_ref().expect("solved").1.pair_residuals[j])
         .collect();
     rep.residual = rep.pair_residuals.iter().cloned().fold(0.0, f64::max);
     rep.verify_s += tv.elapsed().as_secs_f64();
@@ -1080,8 +1069,7 @@ fn solve_by_components(
     rep.slices = 1;
     // every part verified its own pairs (residuals or componentwise
     // backward errors, orthonormality, its own inertia count)
-    rep.verified =
-        all_verified && rep.inertia_below == rep.computed_below && rep.orthonormality <= 1e-10;
+    rep.verified &= rep.inertia_below == rep.computed_below && rep.orthonormality <= 1e-10;
     let full = signed_and_padded(lb, phi.as_ref());
     rep.total_s = rep.assembly_s + t_total.elapsed().as_secs_f64();
     Ok(Some((
