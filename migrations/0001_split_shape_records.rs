@@ -18,8 +18,8 @@ use sled::transaction::{ConflictableTransactionError, TransactionError};
 use sled::Transactional;
 
 use crate::codec::{decode, encode, encoding_key};
+use crate::codec::{ENCODING_LAYOUT, SUMMARY_LAYOUT};
 use crate::schema::m0002_mesh_digests::{V2ShapeRecord, V2_SHAPE_LAYOUT};
-use crate::sled_store::{ENCODING_LAYOUT, SUMMARY_LAYOUT};
 use crate::{Encoding, ShapeSummary, SpectrumInfo};
 
 /// Layout byte of a schema-1 shape value.
@@ -168,15 +168,12 @@ mod tests {
         vocabularies
             .insert(
                 5u32.to_be_bytes(),
-                encode(crate::sled_store::VOCABULARY_LAYOUT, &vocabulary(5, 8)).unwrap(),
+                encode(crate::codec::VOCABULARY_LAYOUT, &vocabulary(5, 8)).unwrap(),
             )
             .unwrap();
         db.open_tree("meta")
             .unwrap()
-            .insert(
-                crate::sled_store::META_CURRENT_VOCABULARY,
-                &5u32.to_be_bytes(),
-            )
+            .insert(crate::codec::META_CURRENT_VOCABULARY, &5u32.to_be_bytes())
             .unwrap();
         if converted_already {
             // As if a migration died after converting shape 2.

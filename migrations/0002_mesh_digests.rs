@@ -17,7 +17,7 @@ use heatseek_mesh::{Input, LoadOptions, MeshDigest, MeshStats, RepairReport};
 use serde::{Deserialize, Serialize};
 
 use crate::codec::{decode, encode};
-use crate::sled_store::{SHAPE_LAYOUT, TASK_LAYOUT};
+use crate::codec::{SHAPE_LAYOUT, TASK_LAYOUT};
 use crate::{
     DuplicatePolicy, IngestTask, RetrainTask, ShapeRecord, SpectrumInfo, Stage, Task, TaskError,
     TaskStatus,

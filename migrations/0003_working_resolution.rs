@@ -12,8 +12,8 @@
 use heatseek_mesh::{MeshDigest, MeshStats, RepairReport};
 use serde::{Deserialize, Serialize};
 
+use crate::codec::SHAPE_LAYOUT;
 use crate::codec::{decode, encode};
-use crate::sled_store::SHAPE_LAYOUT;
 use crate::{ShapeRecord, SpectrumInfo};
 
 /// Layout byte of a schema-3 shape record.

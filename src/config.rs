@@ -60,8 +60,9 @@ impl Config {
             let Some(path) = name.strip_prefix("HEATSEEK_") else {
                 continue;
             };
-            // Variables of other tools (HEATSEEK_LOG…) are not keys.
-            if path.is_empty() || path == "LOG" {
+            // Variables that are not keys: the log filter, and the fault
+            // points of the crash tests (`heatseek_ingest::fault`).
+            if path.is_empty() || path == "LOG" || path == "TEST_FAULT" {
                 continue;
             }
             let keys: Vec<String> = path.split("__").map(|k| k.to_ascii_lowercase()).collect();

@@ -70,15 +70,24 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         loop {
             tokio::select! {
                 _ = &mut signal => break,
-                _ = tick.tick() => tracing::info!(
-                    up_s = started.elapsed().as_secs(),
-                    processing = worker.busy(),
-                    finished = worker.finished(),
-                    queue = worker.queue_len(),
-                    shapes = library.len(),
-                    feed = library.feed_position(),
-                    "worker healthy"
-                ),
+                _ = tick.tick() => {
+                    let store = library.store().availability();
+                    let feed = library.feed_status();
+                    let healthy = store.reachable && feed.stuck.is_none();
+                    tracing::info!(
+                        up_s = started.elapsed().as_secs(),
+                        processing = worker.busy(),
+                        finished = worker.finished(),
+                        queue = worker.queue_len(),
+                        shapes = library.len(),
+                        feed = feed.position,
+                        feed_lag = feed.lag_changes,
+                        store_reachable = store.reachable,
+                        stuck = feed.stuck.as_ref().map(|s| s.change.as_str()).unwrap_or(""),
+                        "{}",
+                        if healthy { "worker healthy" } else { "worker degraded" }
+                    )
+                }
             }
         }
     });

@@ -299,3 +299,107 @@ fn check_consistent_allowing_retrain(
     }
     library
 }
+
+/// Runs the command, reading its JSON events and its stderr, and kills it
+/// (SIGKILL) as soon as it reports reaching fault point `point`; returns
+/// the events seen.
+fn run_until_fault(cmd: &mut Command, point: &str) -> Vec<Value> {
+    let mut child = cmd
+        .env("HEATSEEK_TEST_FAULT", point)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let out = BufReader::new(child.stdout.take().unwrap());
+    let events = std::thread::spawn(move || {
+        out.lines()
+            .map_while(Result::ok)
+            .map(|l| serde_json::from_str::<Value>(&l).unwrap())
+            .collect::<Vec<_>>()
+    });
+    let want = format!("fault point {point} reached");
+    let mut reached = false;
+    for line in BufReader::new(child.stderr.take().unwrap()).lines() {
+        if line.unwrap().contains(&want) {
+            reached = true;
+            break;
+        }
+    }
+    assert!(reached, "the process ended before fault point {point}");
+    child.kill().unwrap();
+    child.wait().unwrap();
+    events.join().unwrap()
+}
+
+#[test]
+fn sigkill_in_the_commit_window_loses_nothing_and_stores_nothing_twice() {
+    BACKEND.with(|cell| *cell.borrow_mut() = Backend { url: String::new() });
+    let dir = tempfile::tempdir().unwrap();
+    let models = dir.path().join("models");
+    std::fs::create_dir(&models).unwrap();
+    let files: BTreeMap<String, String> = write_library(&models).into_iter().take(6).collect();
+    for entry in std::fs::read_dir(&models).unwrap() {
+        let p = entry.unwrap().path();
+        let name = p.file_name().unwrap().to_string_lossy().to_string();
+        if !files.contains_key(&name) {
+            std::fs::remove_file(p).unwrap();
+        }
+    }
+    // Killed right before the commit (computed, nothing written), and
+    // right after it (written and acknowledged by the store, not yet in the
+    // process's index nor reported).
+    for (point, recorded) in [("commit.before", false), ("commit.stored", true)] {
+        let data = dir.path().join(point);
+        let ingest = || {
+            let mut c = heatseek();
+            c.arg("ingest").arg(&models).arg("--data").arg(&data).args([
+                "--json",
+                "--workers",
+                "1",
+            ]);
+            c
+        };
+        let events = run_until_fault(&mut ingest(), point);
+        let acknowledged = of_kind(&events, "enqueued");
+        assert_eq!(acknowledged.len(), files.len(), "{point}: all acknowledged");
+        let (in_window, stored_before) = {
+            let store = open_library(&data).store().clone();
+            let processing = store.unfinished_tasks().unwrap();
+            let stored = store.shapes(None, 100).unwrap().len();
+            let window = if recorded {
+                // the one task finished: its shape is stored
+                let done = store.tasks(Some(TaskStatus::Succeeded), None, 10).unwrap();
+                assert_eq!(done.len(), 1, "{point}");
+                done[0].id
+            } else {
+                let p: Vec<_> = processing
+                    .iter()
+                    .filter(|t| t.status == TaskStatus::Processing)
+                    .collect();
+                assert_eq!(p.len(), 1, "{point}: one task in its commit window");
+                p[0].id
+            };
+            (window, stored)
+        };
+        assert_eq!(stored_before, recorded as usize, "{point}");
+        let out = ingest().output().unwrap();
+        assert!(
+            out.status.success(),
+            "{point}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let library = check_consistent(&data, &files);
+        let task = library.store().task(in_window).unwrap().unwrap();
+        assert_eq!(
+            task.status,
+            TaskStatus::Succeeded,
+            "{point}: {:?}",
+            task.error
+        );
+        if recorded {
+            assert_eq!(task.attempts, 1, "{point}: recorded once, not run again");
+        } else {
+            assert!(task.attempts >= 2, "{point}: ran again");
+        }
+    }
+}

@@ -12,6 +12,7 @@ mod browser;
 mod cli;
 mod crash;
 mod eval;
+mod faults;
 mod inspect;
 mod multinode;
 mod server;

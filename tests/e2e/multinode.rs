@@ -7,91 +7,13 @@
 //! within 2 s. The database is a throw-away cluster the test starts
 //! (`heatseek_store::testpg`).
 
-use std::io::Read;
-use std::path::Path;
-use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use heatseek_mesh::shapes::{bent, capsule, ellipsoid, icosphere, torus};
 use heatseek_mesh::write;
 use serde_json::Value;
 
-use crate::common::{call, get, terminate, Server};
-
-/// A `heatseek worker` process, its log in a file.
-struct WorkerProcess {
-    child: Child,
-    log: std::path::PathBuf,
-}
-
-impl WorkerProcess {
-    fn start(dir: &Path, name: &str, env: &[(&str, &str)]) -> WorkerProcess {
-        let log = dir.join(format!("{name}.log"));
-        let mut cmd = Command::new(env!("CARGO_BIN_EXE_heatseek"));
-        cmd.arg("worker")
-            .arg("--data")
-            .arg(dir.join(name))
-            .args(["--health-s", "1"])
-            .env("HEATSEEK_LOG", "info")
-            .env("HEATSEEK_WORKER__AUTO_TRAIN_AFTER", "0")
-            .env("HEATSEEK_PIPELINE__EIGENPAIRS", "120")
-            .env("HEATSEEK_PIPELINE__THREADS", "1")
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(std::fs::File::create(&log).unwrap());
-        for (k, v) in env {
-            cmd.env(k, v);
-        }
-        WorkerProcess {
-            child: cmd.spawn().expect("spawn heatseek worker"),
-            log,
-        }
-    }
-
-    fn pid(&self) -> u32 {
-        self.child.id()
-    }
-
-    fn log(&self) -> String {
-        let mut s = String::new();
-        if let Ok(mut f) = std::fs::File::open(&self.log) {
-            let _ = f.read_to_string(&mut s);
-        }
-        s
-    }
-
-    /// SIGTERM, and a clean exit within a minute; returns the log.
-    fn stop(mut self) -> String {
-        let status = terminate(&mut self.child, "worker");
-        let log = self.log();
-        assert!(status.success(), "clean exit, got {status}: {log}");
-        std::mem::forget(self);
-        log
-    }
-}
-
-impl Drop for WorkerProcess {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-/// A SQL query's first column of every row, as text (the test reads the
-/// lease columns, which the HTTP API does not show).
-fn sql(url: &str, query: &str) -> Vec<String> {
-    let (url, query) = (url.to_string(), query.to_string());
-    std::thread::spawn(move || {
-        let mut c = postgres::Client::connect(&url, postgres::NoTls).unwrap();
-        c.query(query.as_str(), &[])
-            .unwrap()
-            .iter()
-            .map(|r| r.get::<_, String>(0))
-            .collect()
-    })
-    .join()
-    .unwrap()
-}
+use crate::common::{call, get, sql, within, Server, WorkerProcess};
 
 /// 24 distinct models, large enough (2–3k vertices) that a solve takes a while.
 fn models() -> Vec<(String, Vec<u8>)> {
@@ -107,18 +29,6 @@ fn models() -> Vec<(String, Vec<u8>)> {
             (format!("m{i:02}.off"), write::off(&mesh))
         })
         .collect()
-}
-
-/// Polls `f` until it is true; returns how long it took, or panics after `limit`.
-fn within(limit: Duration, what: &str, mut f: impl FnMut() -> bool) -> Duration {
-    let start = Instant::now();
-    loop {
-        if f() {
-            return start.elapsed();
-        }
-        assert!(start.elapsed() < limit, "{what}: not within {limit:?}");
-        std::thread::sleep(Duration::from_millis(20));
-    }
 }
 
 fn similar(node: &Server, id: u64) -> Value {

@@ -10,6 +10,7 @@
 //! - [`Worker`]: threads that run the persisted task queue.
 
 pub mod admission;
+pub mod fault;
 pub mod library;
 pub mod pipeline;
 pub mod ranking;
@@ -21,8 +22,8 @@ pub use admission::{
     estimate_job_bytes, job_estimate, job_estimate_of, spectral_bytes, MemoryBudget, Reservation,
 };
 pub use library::{
-    Committed, Library, LibraryError, LibraryStats, Match, Method, QueryVectors, SearchResult,
-    DUPLICATE_TOLERANCE,
+    Committed, FeedStatus, Library, LibraryError, LibraryStats, Match, Method, QueryVectors,
+    SearchResult, StuckChange, DUPLICATE_TOLERANCE,
 };
 pub use pipeline::{
     check_model, check_size, load_model, process, process_loaded, reencode, solve_verified, Loaded,

@@ -7,12 +7,26 @@
 //!
 //! On a store that several processes share (PostgreSQL, [`Store::shared`])
 //! the queue is the store's: each thread leases the oldest waiting task
-//! ([`Store::lease_task`]), a housekeeping thread renews the leases this
-//! process holds every third of `lease_s`, and a task whose worker died
+//! ([`Store::lease_task`]), a thread of its own renews the leases this
+//! process holds every third of `lease_s` (nothing else runs on it, and the
+//! store gives it a connection of its own), and a task whose worker died
 //! goes to another worker once its lease lapses; a task leased
-//! `max_attempts` times ends `failed`. The same thread keeps the library
-//! current with the other processes' writes ([`Library::catch_up`], every
-//! `follow_ms`) and reads the queue depth.
+//! `max_attempts` times ends `failed`. A housekeeping thread keeps the
+//! library current with the other processes' writes ([`Library::follow`],
+//! every `follow_ms`), reads the queue depth, tells the store how far this
+//! process has followed the feed, and prunes old tasks and changes.
+//!
+//! A store that is away (restarting, crashed, frozen) never loses an
+//! acknowledged upload: every store call of a task (reading its upload,
+//! the duplicate check, the commit, recording a failure) is tried again,
+//! with pauses up to 5 s, for as long as it fails
+//! [`StoreError::Unavailable`](heatseek_store::StoreError::Unavailable) —
+//! the computation is not repeated. Meanwhile the lease is renewed once the
+//! store is back; if it lapsed and another worker took the task, this
+//! result is discarded (the store refuses it) and the other worker's
+//! stands. A commit whose answer was lost is recognised by the store and
+//! not made twice. Only a stop gives up, leaving the task to be leased
+//! again.
 
 use std::collections::VecDeque;
 use std::panic::AssertUnwindSafe;
@@ -23,7 +37,8 @@ use std::time::{Duration, Instant};
 
 use heatseek_mesh::{Format, Input, LoadOptions};
 use heatseek_store::{
-    now_ms, DuplicatePolicy, RetrainTask, Stage, Task, TaskError, TaskId, TaskKind, TaskStatus,
+    now_ms, DuplicatePolicy, RetrainTask, Stage, Store, Task, TaskError, TaskId, TaskKind,
+    TaskStatus,
 };
 use serde::{Deserialize, Serialize};
 
@@ -77,6 +92,11 @@ impl Default for WorkerConfig {
     }
 }
 
+/// How often finished tasks and applied changes are pruned (`[store]
+/// tasks_retention_s`, `changes_retention_s`); the first time a minute
+/// after start.
+const PRUNE_EVERY: Duration = Duration::from_secs(60);
+
 thread_local! {
     /// Milliseconds the current task's lease took (shared store), for its log line.
     static LEASE_MS: std::cell::Cell<f64> = const { std::cell::Cell::new(0.0) };
@@ -111,9 +131,10 @@ struct Inner {
 pub struct Worker {
     inner: Arc<Inner>,
     threads: Mutex<Vec<JoinHandle<()>>>,
-    housekeeping: Mutex<Option<JoinHandle<()>>>,
-    /// Stops the housekeeping thread (after the task threads).
-    stop_housekeeping: Arc<(Mutex<bool>, Condvar)>,
+    /// The lease renewal and housekeeping threads.
+    background: Mutex<Vec<JoinHandle<()>>>,
+    /// Stops the background threads (after the task threads).
+    stop_background: Arc<(Mutex<bool>, Condvar)>,
 }
 
 impl Worker {
@@ -189,19 +210,29 @@ impl Worker {
                     .expect("spawn worker thread")
             })
             .collect();
-        let stop_housekeeping = Arc::new((Mutex::new(false), Condvar::new()));
-        let housekeeping = shared.then(|| {
-            let (inner, stop) = (inner.clone(), stop_housekeeping.clone());
+        let stop_background = Arc::new((Mutex::new(false), Condvar::new()));
+        let mut background = Vec::new();
+        if shared {
+            let (inner, stop) = (inner.clone(), stop_background.clone());
+            background.push(
+                std::thread::Builder::new()
+                    .name("heatseek-leases".into())
+                    .spawn(move || inner.renew_leases(&stop))
+                    .expect("spawn lease thread"),
+            );
+        }
+        let (inner2, stop) = (inner.clone(), stop_background.clone());
+        background.push(
             std::thread::Builder::new()
                 .name("heatseek-housekeeping".into())
-                .spawn(move || inner.housekeeping(&stop))
-                .expect("spawn housekeeping thread")
-        });
+                .spawn(move || inner2.housekeeping(&stop))
+                .expect("spawn housekeeping thread"),
+        );
         Ok(Worker {
             inner,
             threads: Mutex::new(threads),
-            housekeeping: Mutex::new(housekeeping),
-            stop_housekeeping,
+            background: Mutex::new(background),
+            stop_background,
         })
     }
 
@@ -301,15 +332,12 @@ impl Worker {
             let _ = t.join();
         }
         // Leases are renewed until the last task is finished.
-        let (flag, cv) = &*self.stop_housekeeping;
+        let (flag, cv) = &*self.stop_background;
         *flag.lock().unwrap_or_else(|e| e.into_inner()) = true;
         cv.notify_all();
-        if let Some(h) = self
-            .housekeeping
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .take()
-        {
+        let background =
+            std::mem::take(&mut *self.background.lock().unwrap_or_else(|e| e.into_inner()));
+        for h in background {
             let _ = h.join();
         }
     }
@@ -363,6 +391,12 @@ impl Inner {
                      this result is discarded"
                 )
             }
+            Ok(Err(e)) if e.is_transient() => tracing::warn!(
+                task = id,
+                error = %e,
+                "stopping while the store is unavailable: the task is left unfinished, to be \
+                 taken again (its lease lapses, or the next start re-queues it)"
+            ),
             Ok(Err(e)) => tracing::error!(task = id, error = %e, "task could not be recorded"),
             Err(_) => tracing::error!(task = id, "task panicked"),
         }
@@ -434,50 +468,107 @@ impl Inner {
         }
     }
 
-    /// Renews this process's leases, follows the other processes' writes,
-    /// reads the queue depth; until `stop`.
+    /// Waits `d`, or until `stop` is set; returns whether it was.
+    fn pause(stop: &(Mutex<bool>, Condvar), d: Duration) -> bool {
+        let (flag, cv) = stop;
+        let stopped = flag.lock().unwrap_or_else(|e| e.into_inner());
+        if *stopped {
+            return true;
+        }
+        *cv.wait_timeout(stopped, d)
+            .unwrap_or_else(|e| e.into_inner())
+            .0
+    }
+
+    /// Renews this process's leases every third of `lease_s`, until `stop`
+    /// (after the last task finished). Nothing else runs on this thread.
+    fn renew_leases(&self, stop: &(Mutex<bool>, Condvar)) {
+        let store = self.library.store().clone();
+        let every = self.lease() / 3;
+        while !Self::pause(stop, every) {
+            match store.renew_leases(self.lease()) {
+                Ok(lost) => {
+                    for id in lost {
+                        tracing::warn!(
+                            task = id,
+                            "lost the lease on a task being processed (it lapsed and another \
+                             worker took it): this process's result will be discarded"
+                        );
+                    }
+                }
+                Err(e) => tracing::warn!(error = %e, "cannot renew leases"),
+            }
+        }
+    }
+
+    /// Follows the other processes' writes and reads the queue depth every
+    /// `follow_ms` (shared store), tells the store how far this process has
+    /// followed every 2 s, prunes old tasks and changes every minute; until
+    /// `stop`.
     fn housekeeping(&self, stop: &(Mutex<bool>, Condvar)) {
         let store = self.library.store().clone();
         let tick = Duration::from_millis(self.config.follow_ms.clamp(10, 5000));
-        let renew_every = self.lease() / 3;
-        let mut renewed = Instant::now();
-        let (flag, cv) = stop;
-        let mut stopped = flag.lock().unwrap_or_else(|e| e.into_inner());
-        while !*stopped {
-            drop(stopped);
-            if renewed.elapsed() >= renew_every {
-                renewed = Instant::now();
-                match store.renew_leases(self.lease()) {
-                    Ok(lost) => {
-                        for id in lost {
-                            tracing::warn!(
-                                task = id,
-                                "lost the lease on a task being processed \
-                                (renewed too late); its result will be discarded"
-                            );
-                        }
-                    }
-                    Err(e) => tracing::warn!(error = %e, "cannot renew leases"),
-                }
-            }
-            if let Err(e) = self.library.catch_up() {
-                tracing::warn!(error = %e, "cannot follow the store's change feed");
-            }
-            match store.queue_depth() {
-                Ok(n) => {
+        let node = store.node_name();
+        let role = if self.library.has_indexes() {
+            "query"
+        } else {
+            "worker"
+        };
+        let (mut beat, mut pruned) = (None::<Instant>, Instant::now());
+        // Failures are logged when they start, every 30 s while they last,
+        // and when they end.
+        let mut failing: Option<(Instant, Instant)> = None;
+        loop {
+            if self.shared {
+                let followed = self.library.follow().map(|_| ()).and_then(|()| {
+                    let n = store.queue_depth()?;
                     if self.depth.swap(n, Ordering::SeqCst) != n {
                         let _q = self.lock_queue();
                         self.progress.notify_all();
                     }
+                    if beat.is_none_or(|b| b.elapsed() >= Duration::from_secs(2)) {
+                        store.heartbeat(&node, role, self.library.feed_position())?;
+                        beat = Some(Instant::now());
+                    }
+                    Ok(())
+                });
+                match (followed, &mut failing) {
+                    (Ok(()), Some((since, _))) => {
+                        tracing::info!(
+                            after_s = format!("{:.1}", since.elapsed().as_secs_f64()),
+                            "following the store's change feed again"
+                        );
+                        failing = None;
+                    }
+                    (Ok(()), None) => {}
+                    (Err(e), None) => {
+                        tracing::warn!(error = %e, "cannot follow the store's change feed");
+                        failing = Some((Instant::now(), Instant::now()));
+                    }
+                    (Err(e), Some((since, logged))) => {
+                        if logged.elapsed() >= Duration::from_secs(30) {
+                            *logged = Instant::now();
+                            tracing::warn!(error = %e, for_s = since.elapsed().as_secs(),
+                                "still cannot follow the store's change feed");
+                        }
+                    }
                 }
-                Err(e) => tracing::warn!(error = %e, "cannot read the queue depth"),
             }
-            stopped = flag.lock().unwrap_or_else(|e| e.into_inner());
-            if !*stopped {
-                stopped = cv
-                    .wait_timeout(stopped, tick)
-                    .unwrap_or_else(|e| e.into_inner())
-                    .0;
+            if pruned.elapsed() >= PRUNE_EVERY {
+                pruned = Instant::now();
+                match store.prune() {
+                    Ok(p) if p.tasks + p.changes + p.nodes > 0 => tracing::info!(
+                        tasks = p.tasks,
+                        changes = p.changes,
+                        nodes = p.nodes,
+                        "pruned the store"
+                    ),
+                    Ok(_) => {}
+                    Err(e) => tracing::warn!(error = %e, "cannot prune the store"),
+                }
+            }
+            if Self::pause(stop, tick) {
+                return;
             }
         }
     }
@@ -491,6 +582,94 @@ impl Inner {
         }
     }
 
+    /// Runs `op` until it succeeds or fails for another reason than the
+    /// store being away (see the module): pauses of 0.1 s doubling to 5 s
+    /// between tries. Gives up only when the worker stops.
+    fn persist<T>(
+        &self,
+        task: TaskId,
+        what: &str,
+        mut op: impl FnMut() -> Result<T, LibraryError>,
+    ) -> Result<T, LibraryError> {
+        let started = Instant::now();
+        let mut pause = Duration::from_millis(100);
+        let mut tries = 0u32;
+        loop {
+            match op() {
+                Err(e) if e.is_transient() && !self.stop.load(Ordering::SeqCst) => {
+                    tries += 1;
+                    if tries == 1 || tries.is_multiple_of(12) {
+                        tracing::warn!(task, what, tries, error = %e,
+                            "the store is unavailable; trying again");
+                    }
+                    let q = self.lock_queue();
+                    let _ = self.ready.wait_timeout(q, pause);
+                    pause = (pause * 2).min(Duration::from_secs(5));
+                }
+                r => {
+                    if tries > 0 && r.is_ok() {
+                        tracing::info!(
+                            task,
+                            what,
+                            tries,
+                            after_s = format!("{:.1}", started.elapsed().as_secs_f64()),
+                            "the store answered again"
+                        );
+                    }
+                    return r;
+                }
+            }
+        }
+    }
+
+    /// Loads an ingest task's model and computes its record (or finds it a
+    /// duplicate to skip), reading the store for its upload and the
+    /// duplicate check.
+    fn compute(
+        &self,
+        ingest: &heatseek_store::IngestTask,
+        fetch_ms: &std::cell::Cell<f64>,
+    ) -> Result<Outcome, LibraryError> {
+        let store = self.library.store();
+        let t = Instant::now();
+        let bytes = store.upload(&ingest.upload);
+        fetch_ms.set(t.elapsed().as_secs_f64() * 1e3);
+        let bytes = bytes?.ok_or_else(|| {
+            heatseek_store::StoreError::NotFound(format!("upload {}", ingest.upload))
+        })?;
+        let format = ingest
+            .format
+            .as_deref()
+            .and_then(|f| f.parse::<Format>().ok());
+        let input = Input {
+            bytes: &bytes,
+            name: ingest.file_name.as_deref().or(Some(ingest.name.as_str())),
+            format,
+            folder: None,
+        };
+        // reserve before loading: a task waits for memory as long as it
+        // takes (others free it as they end)
+        let want = job_estimate_of(&input, &self.mesh, self.library.params());
+        let _memory = self.budget.as_ref().map(|b| b.acquire(want, Duration::MAX));
+        let model = load_model(&input, &self.mesh)?;
+        if ingest.on_duplicate == DuplicatePolicy::Skip {
+            let of = self
+                .library
+                .duplicate_of(&model.loaded.mesh, &model.digest, &self.mesh)?
+                .filter(|&of| of != ingest.shape);
+            if let Some(of) = of {
+                return Ok(Outcome::Duplicate {
+                    of,
+                    stages: model.stages,
+                });
+            }
+        }
+        Ok(Outcome::Processed(Box::new(process_loaded(
+            model,
+            self.library.params(),
+        )?)))
+    }
+
     /// Runs a task marked `processing` (and, on a shared store, leased) to
     /// its end and records it.
     fn execute(&self, mut task: Task) -> Result<Option<Task>, LibraryError> {
@@ -499,63 +678,24 @@ impl Inner {
         let fetch_ms = std::cell::Cell::new(0.0);
         match task.kind.clone() {
             TaskKind::Ingest(ingest) => {
-                let result =
-                    std::panic::catch_unwind(AssertUnwindSafe(|| -> Result<_, LibraryError> {
-                        let t = Instant::now();
-                        let bytes = store.upload(&ingest.upload);
-                        fetch_ms.set(t.elapsed().as_secs_f64() * 1e3);
-                        let bytes = bytes?.ok_or_else(|| {
-                            heatseek_store::StoreError::NotFound(format!(
-                                "upload {}",
-                                ingest.upload
+                crate::fault::point("task.leased");
+                // A store that is away costs only the load again, never the
+                // eigen solve (the last step, which reads nothing).
+                let processed = self.persist(task.id, "compute", || {
+                    std::panic::catch_unwind(AssertUnwindSafe(|| self.compute(&ingest, &fetch_ms)))
+                        .unwrap_or_else(|_| {
+                            Err(LibraryError::Training(
+                                "internal error: the pipeline panicked".into(),
                             ))
-                        })?;
-                        let format = ingest
-                            .format
-                            .as_deref()
-                            .and_then(|f| f.parse::<Format>().ok());
-                        let input = Input {
-                            bytes: &bytes,
-                            name: ingest.file_name.as_deref().or(Some(ingest.name.as_str())),
-                            format,
-                            folder: None,
-                        };
-                        // reserve before loading: a task waits for memory
-                        // as long as it takes (others free it as they end)
-                        let want = job_estimate_of(&input, &self.mesh, self.library.params());
-                        let _memory = self.budget.as_ref().map(|b| b.acquire(want, Duration::MAX));
-                        let model = load_model(&input, &self.mesh)?;
-                        if ingest.on_duplicate == DuplicatePolicy::Skip {
-                            let of = self.library.duplicate_of(
-                                &model.loaded.mesh,
-                                &model.digest,
-                                &self.mesh,
-                            )?;
-                            if let Some(of) = of {
-                                return Ok(Outcome::Duplicate {
-                                    of,
-                                    stages: model.stages,
-                                });
-                            }
-                        }
-                        Ok(Outcome::Processed(Box::new(process_loaded(
-                            model,
-                            self.library.params(),
-                        )?)))
-                    }));
-                let processed = match result {
-                    Ok(r) => r,
-                    Err(_) => Err(LibraryError::Training(
-                        "internal error: the pipeline panicked".into(),
-                    )),
-                };
+                        })
+                });
                 match processed {
                     Ok(Outcome::Duplicate { of, stages }) => {
                         task.stages = stages;
                         task.status = TaskStatus::Succeeded;
                         task.finished_ms = Some(now_ms());
                         task.duplicate_of = Some(of);
-                        store.finish_ingest(&task, None)?;
+                        self.persist(task.id, "record", || Ok(store.finish_ingest(&task, None)?))?;
                         tracing::info!(task = task.id, name = %ingest.name, duplicate_of = of,
                             "skipped: the same mesh as a stored shape");
                     }
@@ -567,7 +707,9 @@ impl Inner {
                         // commit (encoding under the current vocabulary and
                         // the acknowledged write) is timed in the log line.
                         let t = Instant::now();
-                        let committed = self.library.commit(&mut task, &p, &self.mesh)?;
+                        let committed = self.persist(task.id, "commit", || {
+                            self.library.commit(&mut task, &p, &self.mesh)
+                        })?;
                         let commit_ms = t.elapsed().as_secs_f64() * 1e3;
                         match committed {
                             Committed::Skipped { duplicate_of } => tracing::info!(
@@ -590,19 +732,22 @@ impl Inner {
                                 "ingested"
                             ),
                         }
-                        self.maybe_auto_train(&store)?;
+                        if let Err(e) = self.maybe_auto_train(&store) {
+                            tracing::warn!(error = %e, "cannot enqueue the first vocabulary's training");
+                        }
                     }
+                    Err(e) if e.is_transient() => return Err(e),
                     Err(e) => {
                         task.status = TaskStatus::Failed;
                         task.finished_ms = Some(now_ms());
                         task.error = Some(error_of(&e));
-                        store.finish_ingest(&task, None)?;
+                        self.persist(task.id, "record", || Ok(store.finish_ingest(&task, None)?))?;
                         tracing::warn!(task = task.id, name = %ingest.name, error = %e, "ingest failed");
                     }
                 }
             }
             TaskKind::Retrain(request) => {
-                let result = self.library.retrain(&request);
+                let result = self.persist(task.id, "retrain", || self.library.retrain(&request));
                 self.retrain_pending.store(false, Ordering::SeqCst);
                 task.finished_ms = Some(now_ms());
                 task.stages = vec![Stage {
@@ -622,19 +767,20 @@ impl Inner {
                             "vocabulary switched"
                         );
                     }
+                    Err(e) if e.is_transient() => return Err(e),
                     Err(e) => {
                         task.status = TaskStatus::Failed;
                         task.error = Some(error_of(&e));
                         tracing::warn!(task = task.id, error = %e, "retrain failed");
                     }
                 }
-                store.put_task(&task)?;
+                self.persist(task.id, "record", || Ok(store.put_task(&task)?))?;
             }
         }
         Ok(Some(task))
     }
 
-    fn maybe_auto_train(&self, store: &Arc<dyn heatseek_store::Store>) -> Result<(), LibraryError> {
+    fn maybe_auto_train(&self, store: &Arc<dyn Store>) -> Result<(), LibraryError> {
         let n = self.config.auto_train_after;
         if n == 0 || self.library.vocabulary().is_some() || self.library.len() < n {
             return Ok(());

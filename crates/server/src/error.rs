@@ -97,6 +97,17 @@ impl From<StoreError> for ApiError {
                 e.to_string(),
             ),
             StoreError::NotFound(_) => ApiError::not_found("not_found", e.to_string()),
+            StoreError::Unavailable(_) | StoreError::FeedPruned { .. } => ApiError {
+                retry_after: Some(2),
+                ..ApiError::new(
+                    StatusCode::SERVICE_UNAVAILABLE,
+                    "store_unavailable",
+                    format!(
+                        "{e}; searches by model and by id still answer from memory, writes and \
+                         store-backed reads need the store: retry later"
+                    ),
+                )
+            },
             other => ApiError::internal(other.to_string()),
         }
     }

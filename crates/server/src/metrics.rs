@@ -61,6 +61,17 @@ pub struct Metrics {
     /// The memory budget and what running jobs reserve of it.
     pub memory_budget: Gauge,
     pub memory_reserved: Gauge,
+    /// Whether the store answered lately, and for how long it has not.
+    pub store_up: Gauge,
+    pub store_unreachable_seconds: Gauge<f64, AtomicU64>,
+    /// How far this node's index is behind a shared store's change feed,
+    /// whether it is stopped at a change it cannot apply, how many changes
+    /// failed to apply and how often it reloaded (since start).
+    pub feed_lag_changes: Gauge,
+    pub feed_lag_seconds: Gauge<f64, AtomicU64>,
+    pub feed_stuck: Gauge,
+    pub feed_apply_errors: Gauge,
+    pub feed_resyncs: Gauge,
 }
 
 impl Metrics {
@@ -142,7 +153,56 @@ impl Metrics {
             "Memory reserved by running model-loading jobs",
             memory_reserved.clone(),
         );
+        let store_up = Gauge::default();
+        let store_unreachable_seconds = Gauge::<f64, AtomicU64>::default();
+        let feed_lag_changes = Gauge::default();
+        let feed_lag_seconds = Gauge::<f64, AtomicU64>::default();
+        let feed_stuck = Gauge::default();
+        let feed_apply_errors = Gauge::default();
+        let feed_resyncs = Gauge::default();
+        registry.register(
+            "store_up",
+            "1 while the store answers, 0 while it cannot be reached",
+            store_up.clone(),
+        );
+        registry.register(
+            "store_unreachable_seconds",
+            "Seconds since the store stopped answering (0 while it answers)",
+            store_unreachable_seconds.clone(),
+        );
+        registry.register(
+            "feed_lag_changes",
+            "Changes of the shared store's feed this node has not applied",
+            feed_lag_changes.clone(),
+        );
+        registry.register(
+            "feed_lag_seconds",
+            "Age of the oldest change of the feed this node has not applied",
+            feed_lag_seconds.clone(),
+        );
+        registry.register(
+            "feed_stuck",
+            "1 while this node is stopped at a change of the feed it cannot apply",
+            feed_stuck.clone(),
+        );
+        registry.register(
+            "feed_apply_errors",
+            "Failed tries to apply a change of the feed (since start)",
+            feed_apply_errors.clone(),
+        );
+        registry.register(
+            "feed_resyncs",
+            "Reloads of the library after falling behind the pruned feed (since start)",
+            feed_resyncs.clone(),
+        );
         Metrics {
+            store_up,
+            store_unreachable_seconds,
+            feed_lag_changes,
+            feed_lag_seconds,
+            feed_stuck,
+            feed_apply_errors,
+            feed_resyncs,
             eigen_retries,
             eigen_unverified,
             eigen_intrinsic_fallbacks,

@@ -634,14 +634,46 @@ pub async fn vocabulary(State(s): State<SharedState>) -> Result<Json<VocabularyV
 /// Liveness: answers at once, whatever the worker is doing.
 #[utoipa::path(get, path = "/health", tag = "operations", responses((status = 200, body = Health)))]
 pub async fn health(State(s): State<SharedState>) -> Json<Health> {
+    let store = s.store();
+    let shared = store.shared();
+    let availability = store.availability();
+    let now = heatseek_store::now_ms();
+    let feed = shared.then(|| {
+        let f = s.library.feed_status();
+        FeedHealth {
+            position: f.position,
+            head: f.head,
+            lag_changes: f.lag_changes,
+            lag_seconds: f.lag_seconds,
+            stuck: f.stuck.map(|st| StuckView {
+                seq: st.seq,
+                change: st.change,
+                error: st.error,
+                for_s: now.saturating_sub(st.since_ms) as f64 / 1e3,
+                attempts: st.attempts,
+            }),
+            resyncs: f.resyncs,
+        }
+    });
+    let ready = availability.reachable && feed.as_ref().is_none_or(|f| f.stuck.is_none());
     Json(Health {
-        status: "ok".into(),
+        status: if ready { "ok" } else { "degraded" }.into(),
+        ready,
         shapes: s.library.len(),
         queue: s.worker.queue_len(),
         processing: s.worker.busy(),
         version: env!("CARGO_PKG_VERSION").into(),
         pipeline_settings: s.library.settings_check().as_str().into(),
         settings_differences: s.library.settings_check().differences().to_vec(),
+        store: StoreHealth {
+            shared,
+            reachable: availability.reachable,
+            unreachable_s: availability
+                .down_since_ms
+                .map(|t| now.saturating_sub(t) as f64 / 1e3),
+            error: availability.error,
+        },
+        feed,
     })
 }
 
@@ -663,6 +695,18 @@ pub async fn metrics(State(s): State<SharedState>) -> Response {
         .set(heatseek_ingest::EIGEN_INTRINSIC_FALLBACKS.load(relaxed) as i64);
     m.memory_budget.set(s.memory.total() as i64);
     m.memory_reserved.set(s.memory.in_use() as i64);
+    let availability = s.store().availability();
+    m.store_up.set(availability.reachable as i64);
+    m.store_unreachable_seconds
+        .set(availability.down_since_ms.map_or(0.0, |t| {
+            heatseek_store::now_ms().saturating_sub(t) as f64 / 1e3
+        }));
+    let feed = s.library.feed_status();
+    m.feed_lag_changes.set(feed.lag_changes as i64);
+    m.feed_lag_seconds.set(feed.lag_seconds);
+    m.feed_stuck.set(feed.stuck.is_some() as i64);
+    m.feed_apply_errors.set(feed.apply_errors as i64);
+    m.feed_resyncs.set(feed.resyncs as i64);
     (
         [(
             header::CONTENT_TYPE,

@@ -303,8 +303,12 @@ pub struct VocabularyView {
 
 #[derive(Serialize, ToSchema)]
 pub struct Health {
-    /// `ok`.
+    /// `ok`, or `degraded` while the store cannot be reached or a change of
+    /// the feed cannot be applied (searches still answer from memory).
     pub status: String,
+    /// `false` while degraded: writes and store-backed reads fail (503
+    /// `store_unavailable`), or this node's index is behind the store.
+    pub ready: bool,
     pub shapes: usize,
     /// Tasks waiting.
     pub queue: usize,
@@ -318,6 +322,50 @@ pub struct Health {
     /// With `differ`: each changed setting, `path: stored → running`.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub settings_differences: Vec<String>,
+    pub store: StoreHealth,
+    /// A shared store's change feed, as this node follows it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub feed: Option<FeedHealth>,
+}
+
+#[derive(Serialize, ToSchema)]
+pub struct StoreHealth {
+    /// Whether several processes share the store (PostgreSQL).
+    pub shared: bool,
+    /// Whether the last calls reached it.
+    pub reachable: bool,
+    /// Seconds since calls started failing, while unreachable.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub unreachable_s: Option<f64>,
+    /// The last failure, while unreachable.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+}
+
+#[derive(Serialize, ToSchema)]
+pub struct FeedHealth {
+    /// The feed position this node's index is current to.
+    pub position: u64,
+    pub head: u64,
+    /// Changes and seconds this node is behind the head.
+    pub lag_changes: u64,
+    pub lag_seconds: f64,
+    /// The change this node is stopped at, if one cannot be applied.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stuck: Option<StuckView>,
+    /// Reloads of the whole library after falling behind the pruned feed.
+    pub resyncs: u64,
+}
+
+#[derive(Serialize, ToSchema)]
+pub struct StuckView {
+    pub seq: u64,
+    /// `stored 12`, `deleted 12`, `vocabulary 3` or `unreadable`.
+    pub change: String,
+    pub error: String,
+    /// Seconds since it first failed.
+    pub for_s: f64,
+    pub attempts: u64,
 }
 
 #[derive(Serialize, ToSchema)]

@@ -10,6 +10,22 @@ use serde::Serialize;
 
 use crate::StoreError;
 
+/// Layout bytes of each value type (the first byte of its encoding). `ShapeRecord` starts at 2:
+/// layout 1 is schema 1's record, which also held the summary and encoding;
+/// layout 3 (schema 3) adds the mesh digest, layout 4 (schema 4) the working
+/// resolution and the eigen solve count.
+pub(crate) const SHAPE_LAYOUT: u8 = 4;
+pub(crate) const SUMMARY_LAYOUT: u8 = 1;
+pub(crate) const ENCODING_LAYOUT: u8 = 1;
+pub(crate) const VOCABULARY_LAYOUT: u8 = 1;
+/// Layout 2 (schema 3) adds the duplicate policy and `duplicate_of`.
+pub(crate) const TASK_LAYOUT: u8 = 2;
+
+/// The `meta` keys of the sled store that the schema check and the
+/// migrations read too.
+pub(crate) const META_SCHEMA: &[u8] = b"schema_version";
+pub(crate) const META_CURRENT_VOCABULARY: &[u8] = b"current_vocabulary";
+
 pub(crate) fn encode<T: Serialize>(layout: u8, value: &T) -> Result<Vec<u8>, StoreError> {
     postcard::to_extend(value, vec![layout]).map_err(|e| StoreError::Encode(e.to_string()))
 }

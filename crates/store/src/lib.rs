@@ -33,7 +33,8 @@
 //! disk before it returns, so a caller may acknowledge the write to a client.
 
 mod codec;
-mod pg_store;
+mod options;
+mod pg;
 mod record;
 mod schema;
 mod sled_store;
@@ -42,14 +43,15 @@ pub mod testdata;
 #[doc(hidden)]
 pub mod testpg;
 
-pub use pg_store::{PgStore, PG_SCHEMA_VERSION};
+pub use options::StoreOptions;
+pub use pg::{PgStore, PG_SCHEMA_VERSION};
 pub use record::{
     content_hash, now_ms, DuplicatePolicy, Encoding, IngestTask, RetrainTask, ShapeId, ShapeRecord,
     ShapeSummary, SpectrumInfo, Stage, Task, TaskError, TaskId, TaskKind, TaskStatus,
     VocabularyRecord, VocabularyVersion,
 };
 pub use schema::SCHEMA_VERSION;
-pub use sled_store::{BenchShape, RecordSize, SledStore, StoreOptions};
+pub use sled_store::{BenchShape, RecordSize, SledStore};
 
 /// Opens the store the options name: PostgreSQL when `options.url` is set,
 /// else the embedded sled store in `data`.
@@ -111,6 +113,28 @@ pub enum StoreError {
     },
     #[error("{0}")]
     Unsupported(&'static str),
+    /// The database cannot be reached, or did not answer in time (it is
+    /// restarting, crashed, frozen, or the network is down). Worth trying
+    /// again later; the outcome of a write that failed so is unknown only
+    /// if the database froze during its commit.
+    #[error("the store is unavailable: {0}")]
+    Unavailable(String),
+    /// A follower's feed position lies before changes that were pruned
+    /// (it was away longer than the feed's retention): it must reload.
+    #[error(
+        "the change feed was pruned up to {floor}, past this process's position {position}: \
+         the library must be reloaded from the store"
+    )]
+    FeedPruned { position: u64, floor: u64 },
+}
+
+impl StoreError {
+    /// Whether the same call may succeed later without any change (the
+    /// database was away or slow), as opposed to an error of the data or
+    /// of the request.
+    pub fn is_transient(&self) -> bool {
+        matches!(self, StoreError::Unavailable(_))
+    }
 }
 
 impl From<sled::Error> for StoreError {
@@ -171,6 +195,46 @@ pub struct Leased {
     pub task: Option<Task>,
     /// Tasks found leased too often (`max_attempts`) and ended `failed`.
     pub abandoned: Vec<Task>,
+}
+
+/// Whether the store answered lately ([`Store::availability`]).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Availability {
+    /// The last call reached the store (or none has failed yet).
+    pub reachable: bool,
+    /// Since when (ms since the epoch) calls have failed, while unreachable.
+    pub down_since_ms: Option<u64>,
+    /// The last failure's message, while unreachable.
+    pub error: Option<String>,
+}
+
+impl Availability {
+    /// A store that is always there (the embedded one).
+    pub fn up() -> Availability {
+        Availability {
+            reachable: true,
+            ..Availability::default()
+        }
+    }
+}
+
+/// How far a follower is behind the change feed ([`Store::feed_lag`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct FeedLag {
+    /// The feed's last position.
+    pub head: u64,
+    /// Changes after the follower's position.
+    pub changes: u64,
+    /// Age of the oldest change not applied yet, in seconds (0 when none).
+    pub seconds: f64,
+}
+
+/// What housekeeping removed ([`Store::prune`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Pruned {
+    pub tasks: u64,
+    pub changes: u64,
+    pub nodes: u64,
 }
 
 /// The store's interface. Object safe, so the rest of heatseek holds an
@@ -322,12 +386,36 @@ pub trait Store: Send + Sync {
         Ok(())
     }
     /// The change feed after position `after`, oldest first (empty for a
-    /// store one process owns).
+    /// store one process owns); [`StoreError::FeedPruned`] when changes
+    /// after `after` were pruned already.
     fn changes(&self, _after: u64, _limit: usize) -> Result<Vec<Change>> {
         Ok(Vec::new())
     }
     /// The feed's last position (0 when empty).
     fn change_head(&self) -> Result<u64> {
         Ok(0)
+    }
+    /// How far position `after` is behind the feed's head.
+    fn feed_lag(&self, _after: u64) -> Result<FeedLag> {
+        Ok(FeedLag::default())
+    }
+    /// Records that process `node` (its role: `query` or `worker`) has
+    /// applied the feed up to `position`, so that pruning waits for it.
+    fn heartbeat(&self, _node: &str, _role: &str, _position: u64) -> Result<()> {
+        Ok(())
+    }
+    /// Removes finished tasks older than `[store] tasks_retention_s`,
+    /// changes older than `changes_retention_s` that every live node has
+    /// applied, and nodes not heard from in `node_timeout_s`.
+    fn prune(&self) -> Result<Pruned> {
+        Ok(Pruned::default())
+    }
+    /// This process's name among the store's nodes (host and pid).
+    fn node_name(&self) -> String {
+        format!("local:{}", std::process::id())
+    }
+    /// Whether the last calls reached the store.
+    fn availability(&self) -> Availability {
+        Availability::up()
     }
 }

@@ -30,7 +30,7 @@ const MIGRATIONS: [Migration; (SCHEMA_VERSION - 1) as usize] = [
 
 pub(crate) fn read_version(db: &sled::Db) -> Result<Option<u32>, StoreError> {
     let meta = db.open_tree("meta")?;
-    meta.get(crate::sled_store::META_SCHEMA)?
+    meta.get(crate::codec::META_SCHEMA)?
         .map(|v| {
             <[u8; 4]>::try_from(v.as_ref())
                 .map(u32::from_be_bytes)
@@ -41,7 +41,7 @@ pub(crate) fn read_version(db: &sled::Db) -> Result<Option<u32>, StoreError> {
 
 pub(crate) fn write_version(db: &sled::Db, version: u32) -> Result<(), StoreError> {
     db.open_tree("meta")?
-        .insert(crate::sled_store::META_SCHEMA, &version.to_be_bytes())?;
+        .insert(crate::codec::META_SCHEMA, &version.to_be_bytes())?;
     db.flush()?;
     Ok(())
 }

@@ -5,66 +5,21 @@ use std::path::{Path, PathBuf};
 use sled::transaction::{ConflictableTransactionError, TransactionError, TransactionalTree};
 use sled::Transactional;
 
-use crate::codec::{decode, encode, encoding_key, id_key, key_id};
+use crate::codec::{
+    decode, encode, encoding_key, id_key, key_id, ENCODING_LAYOUT, META_CURRENT_VOCABULARY,
+    SHAPE_LAYOUT, SUMMARY_LAYOUT, TASK_LAYOUT, VOCABULARY_LAYOUT,
+};
 use crate::record::{content_hash, now_ms};
 use crate::{
     Encoding, IngestTask, IngestedShape, NewUpload, Result, RetrainTask, ShapeId, ShapeRecord,
-    ShapeSummary, Store, StoreError, Task, TaskId, TaskKind, TaskStatus, VocabularyRecord,
-    VocabularyVersion,
+    ShapeSummary, Store, StoreError, StoreOptions, Task, TaskId, TaskKind, TaskStatus,
+    VocabularyRecord, VocabularyVersion,
 };
 
-/// Layout bytes of each value type (see `codec`). `ShapeRecord` starts at 2:
-/// layout 1 is schema 1's record, which also held the summary and encoding;
-/// layout 3 (schema 3) adds the mesh digest, layout 4 (schema 4) the working
-/// resolution and the eigen solve count.
-pub(crate) const SHAPE_LAYOUT: u8 = 4;
-pub(crate) const SUMMARY_LAYOUT: u8 = 1;
-pub(crate) const ENCODING_LAYOUT: u8 = 1;
-pub(crate) const VOCABULARY_LAYOUT: u8 = 1;
-/// Layout 2 (schema 3) adds the duplicate policy and `duplicate_of`.
-pub(crate) const TASK_LAYOUT: u8 = 2;
-
-pub(crate) const META_SCHEMA: &[u8] = b"schema_version";
 const META_NEXT_SHAPE: &[u8] = b"next_shape_id";
 const META_NEXT_TASK: &[u8] = b"next_task_id";
 const META_NEXT_VOCABULARY: &[u8] = b"next_vocabulary_version";
-pub(crate) const META_CURRENT_VOCABULARY: &[u8] = b"current_vocabulary";
 const META_PIPELINE_SETTINGS: &[u8] = b"pipeline_settings";
-
-/// Settings of a store.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct StoreOptions {
-    /// Keep original uploads after ingestion (for `GET /shapes/{id}/model`).
-    pub keep_uploads: bool,
-    /// Largest upload accepted, in bytes.
-    pub max_upload_bytes: u64,
-    /// sled's page cache, in bytes.
-    pub cache_bytes: u64,
-    /// A PostgreSQL database shared by several heatseek processes
-    /// (`postgres://user@host:port/db`); empty: the embedded sled store in
-    /// the data directory.
-    pub url: String,
-    /// Connections to PostgreSQL this process opens.
-    pub pool: usize,
-    /// With `sslmode=require` in `url`: a PEM file of the certificate
-    /// authorities the server's certificate is checked against (empty: the
-    /// system's roots).
-    pub ca_file: String,
-}
-
-impl Default for StoreOptions {
-    fn default() -> Self {
-        StoreOptions {
-            keep_uploads: true,
-            max_upload_bytes: 256 << 20,
-            cache_bytes: 256 << 20,
-            url: String::new(),
-            pool: 4,
-            ca_file: String::new(),
-        }
-    }
-}
 
 /// The sled store.
 pub struct SledStore {
@@ -415,6 +370,33 @@ impl Store for SledStore {
             })
             .map_err(tx_error)?;
         self.flush()
+    }
+
+    /// Finished tasks past `tasks_retention_s`. Tasks are kept in id
+    /// order, which is the order of enqueueing, and none finishes before it
+    /// was enqueued: the scan stops at the first task enqueued after the
+    /// cut.
+    fn prune(&self) -> Result<crate::Pruned> {
+        let mut pruned = crate::Pruned::default();
+        if self.options.tasks_retention_s == 0 {
+            return Ok(pruned);
+        }
+        let cut = now_ms().saturating_sub(self.options.tasks_retention_s.saturating_mul(1000));
+        for item in self.tasks.iter() {
+            let (k, v) = item?;
+            let task: Task = decode(TASK_LAYOUT, "task", &v)?;
+            if task.enqueued_ms >= cut {
+                break;
+            }
+            if task.status.is_finished() && task.finished_ms.is_some_and(|f| f < cut) {
+                self.tasks.remove(k)?;
+                pruned.tasks += 1;
+            }
+        }
+        if pruned.tasks > 0 {
+            self.flush()?;
+        }
+        Ok(pruned)
     }
 
     fn shape(&self, id: ShapeId) -> Result<Option<ShapeRecord>> {

@@ -14,6 +14,9 @@
 //! a throw-away authority ([`Cluster::ca_file`], made with the `openssl`
 //! command); clients that do not ask for TLS connect in the clear.
 //!
+//! [`OwnCluster`] is a cluster of one test's own, durable (fsync on), that
+//! the test may restart, crash and freeze while heatseek uses it.
+//!
 //! A missing PostgreSQL is an error with a clear message, never a skip.
 
 use std::net::TcpListener;
@@ -21,7 +24,7 @@ use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::{mpsc, OnceLock};
+use std::sync::{mpsc, Mutex, OnceLock};
 use std::time::{Duration, Instant};
 
 /// A running test cluster.
@@ -62,8 +65,13 @@ pub fn database() -> String {
         std::process::id(),
         NEXT_DB.fetch_add(1, Ordering::SeqCst)
     );
-    let url = c.url("postgres");
-    let n = name.clone();
+    create_database(&c.url("postgres"), &name);
+    c.url(&name)
+}
+
+/// `CREATE DATABASE name` through the maintenance database at `url`.
+fn create_database(url: &str, name: &str) {
+    let (url, n) = (url.to_string(), name.to_string());
     // The synchronous client must not run on a thread driving async tasks.
     std::thread::spawn(move || -> Result<(), String> {
         let mut client = postgres::Client::connect(&url, postgres::NoTls)
@@ -75,7 +83,6 @@ pub fn database() -> String {
     .join()
     .expect("create database thread")
     .unwrap_or_else(|e| panic!("{e}"));
-    c.url(&name)
 }
 
 fn bindir() -> Result<PathBuf, String> {
@@ -138,15 +145,12 @@ fn free_port() -> Result<u16, String> {
         .map_err(|e| format!("no free loopback port: {e}"))
 }
 
-fn start() -> Result<Cluster, String> {
-    let bin = bindir()?;
-    let user = server_user()?;
-    remove_stale_clusters();
-    let dir = std::env::temp_dir().join(format!("heatseek-pg-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+/// A new cluster's folder (owned by the server's user), initialized.
+fn init_cluster(dir: &Path, bin: &Path, user: Option<(u32, u32)>) -> Result<PathBuf, String> {
+    let _ = std::fs::remove_dir_all(dir);
+    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     if let Some((uid, gid)) = user {
-        std::os::unix::fs::chown(&dir, Some(uid), Some(gid))
+        std::os::unix::fs::chown(dir, Some(uid), Some(gid))
             .map_err(|e| format!("chown {}: {e}", dir.display()))?;
     }
     let data = dir.join("data");
@@ -170,19 +174,41 @@ fn start() -> Result<Cluster, String> {
             String::from_utf8_lossy(&out.stderr)
         ));
     }
-    let tls = make_certificates(&dir, user);
-    let port = free_port()?;
-    let (tx, rx) = mpsc::channel::<Result<(), String>>();
-    let (postgres, log) = (bin.join("postgres"), dir.join("server.log"));
-    let ca_file = tls.as_ref().map(|t| t.2.clone()).map_err(|e| e.clone());
-    let data2 = data.clone();
-    // The thread that starts the server never ends, so the parent-death
-    // signal (which follows the thread, not the process) fires only when
-    // the test process exits.
+    Ok(data)
+}
+
+/// A running `postgres`: its pid, and a message when it has exited.
+struct ServerProcess {
+    pid: u32,
+    exited: mpsc::Receiver<()>,
+}
+
+/// Starts `postgres` on `data` and `port`, its log appended to `log`, with
+/// `settings` (`-c` pairs). The server is the child of a thread that never
+/// ends, so the parent-death signal (which follows the thread, not the
+/// process) fires only when the test process exits.
+fn spawn_postgres(
+    bin: &Path,
+    data: &Path,
+    port: u16,
+    user: Option<(u32, u32)>,
+    tls: Option<(PathBuf, PathBuf)>,
+    log: &Path,
+    settings: &[&str],
+) -> Result<ServerProcess, String> {
+    let (tx, rx) = mpsc::channel::<Result<u32, String>>();
+    let (exit_tx, exited) = mpsc::channel::<()>();
+    let postgres = bin.join("postgres");
+    let (data, log) = (data.to_path_buf(), log.to_path_buf());
+    let settings: Vec<String> = settings.iter().map(|s| s.to_string()).collect();
     std::thread::Builder::new()
         .name("heatseek-test-postgres".into())
         .spawn(move || {
-            let log = match std::fs::File::create(&log) {
+            let log = match std::fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(&log)
+            {
                 Ok(f) => f,
                 Err(e) => {
                     let _ = tx.send(Err(format!("{}: {e}", log.display())));
@@ -190,21 +216,23 @@ fn start() -> Result<Cluster, String> {
                 }
             };
             let mut cmd = Command::new(postgres);
-            if let Ok((cert, key, _)) = &tls {
+            if let Some((cert, key)) = &tls {
                 cmd.args(["-c", "ssl=on"])
                     .arg("-c")
                     .arg(format!("ssl_cert_file={}", cert.display()))
                     .arg("-c")
                     .arg(format!("ssl_key_file={}", key.display()));
             }
+            for s in &settings {
+                cmd.arg("-c").arg(s);
+            }
             as_user(&mut cmd, user)
                 .arg("-D")
-                .arg(&data2)
+                .arg(&data)
                 .args(["-p", &port.to_string()])
                 .args(["-c", "listen_addresses=127.0.0.1"])
                 .args(["-c", "unix_socket_directories="])
-                .args(["-c", "fsync=off", "-c", "synchronous_commit=off"])
-                .args(["-c", "full_page_writes=off", "-c", "max_connections=200"])
+                .args(["-c", "max_connections=200"])
                 .stdin(Stdio::null())
                 .stdout(Stdio::null())
                 .stderr(log);
@@ -217,8 +245,9 @@ fn start() -> Result<Cluster, String> {
             }
             match cmd.spawn() {
                 Ok(mut child) => {
-                    let _ = tx.send(Ok(()));
+                    let _ = tx.send(Ok(child.id()));
                     let _ = child.wait();
+                    let _ = exit_tx.send(());
                     // Keep the thread (the server's parent) alive.
                     loop {
                         std::thread::park();
@@ -230,16 +259,202 @@ fn start() -> Result<Cluster, String> {
             }
         })
         .map_err(|e| format!("spawn: {e}"))?;
-    rx.recv()
+    let pid = rx
+        .recv()
         .map_err(|_| "the postgres thread died".to_string())??;
+    Ok(ServerProcess { pid, exited })
+}
+
+fn start() -> Result<Cluster, String> {
+    let bin = bindir()?;
+    let user = server_user()?;
+    remove_stale_clusters();
+    let dir = std::env::temp_dir().join(format!("heatseek-pg-{}", std::process::id()));
+    let data = init_cluster(&dir, &bin, user)?;
+    let tls = make_certificates(&dir, user);
+    let port = free_port()?;
+    let ca_file = tls.as_ref().map(|t| t.2.clone()).map_err(|e| e.clone());
+    let server = spawn_postgres(
+        &bin,
+        &data,
+        port,
+        user,
+        tls.ok().map(|(cert, key, _)| (cert, key)),
+        &dir.join("server.log"),
+        // The tests kill heatseek, never this database.
+        &[
+            "fsync=off",
+            "synchronous_commit=off",
+            "full_page_writes=off",
+        ],
+    )?;
+    std::mem::forget(server);
     let cluster = Cluster {
         port,
         dir: dir.clone(),
         user: "heatseek".into(),
         ca_file,
     };
-    wait_ready(&cluster, &dir.join("server.log"))?;
+    wait_ready(&cluster.url("postgres"), &dir.join("server.log"))?;
     Ok(cluster)
+}
+
+/// A cluster of one test's own, durable as in production (fsync and
+/// synchronous commit on), which the test may restart, crash and freeze
+/// while heatseek uses it. It is stopped when dropped.
+pub struct OwnCluster {
+    pub port: u16,
+    pub dir: PathBuf,
+    bin: PathBuf,
+    data: PathBuf,
+    user: Option<(u32, u32)>,
+    server: Mutex<Option<ServerProcess>>,
+}
+
+static NEXT_OWN: AtomicUsize = AtomicUsize::new(0);
+
+impl OwnCluster {
+    /// Initializes and starts a cluster on a free loopback port.
+    pub fn start() -> OwnCluster {
+        let go = || -> Result<OwnCluster, String> {
+            let bin = bindir()?;
+            let user = server_user()?;
+            remove_stale_clusters();
+            let dir = std::env::temp_dir().join(format!(
+                "heatseek-pg-{}-own{}",
+                std::process::id(),
+                NEXT_OWN.fetch_add(1, Ordering::SeqCst)
+            ));
+            let data = init_cluster(&dir, &bin, user)?;
+            let c = OwnCluster {
+                port: free_port()?,
+                dir,
+                bin,
+                data,
+                user,
+                server: Mutex::new(None),
+            };
+            c.start_server()?;
+            Ok(c)
+        };
+        go().unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    /// The URL of database `db`.
+    pub fn url(&self, db: &str) -> String {
+        format!("postgres://heatseek@127.0.0.1:{}/{db}", self.port)
+    }
+
+    /// The server's log.
+    pub fn log(&self) -> PathBuf {
+        self.dir.join("server.log")
+    }
+
+    /// A fresh database; returns its URL.
+    pub fn database(&self, name: &str) -> String {
+        create_database(&self.url("postgres"), name);
+        self.url(name)
+    }
+
+    fn start_server(&self) -> Result<(), String> {
+        let server = spawn_postgres(
+            &self.bin,
+            &self.data,
+            self.port,
+            self.user,
+            None,
+            &self.log(),
+            &[],
+        )?;
+        *self.server.lock().unwrap_or_else(|e| e.into_inner()) = Some(server);
+        wait_ready(&self.url("postgres"), &self.log())
+    }
+
+    /// Stops the server with `signal` (SIGINT: a fast shutdown, as
+    /// `pg_ctl stop -m fast`; SIGQUIT: an immediate one, a crash that the
+    /// next start recovers from the WAL) and waits until it has exited.
+    fn stop_with(&self, signal: i32) {
+        let server = self.server.lock().unwrap_or_else(|e| e.into_inner()).take();
+        if let Some(s) = server {
+            self.thaw();
+            // SAFETY: kill has no memory-safety preconditions.
+            unsafe { libc::kill(s.pid as i32, signal) };
+            let _ = s.exited.recv_timeout(Duration::from_secs(60));
+        }
+    }
+
+    /// `pg_ctl stop -m fast`: sessions are ended, the server exits cleanly.
+    pub fn stop_fast(&self) {
+        self.stop_with(libc::SIGINT);
+    }
+
+    /// `pg_ctl stop -m immediate`: every process quits at once, without a
+    /// checkpoint; the next start recovers from the WAL.
+    pub fn crash(&self) {
+        self.stop_with(libc::SIGQUIT);
+    }
+
+    /// Starts the server again (after [`Self::stop_fast`] or
+    /// [`Self::crash`]) on the same port, and waits until it accepts
+    /// connections.
+    pub fn start_again(&self) {
+        self.start_server().unwrap_or_else(|e| panic!("{e}"));
+    }
+
+    /// The server's processes: the postmaster and its children.
+    fn processes(&self) -> Vec<i32> {
+        let Some(root) = self
+            .server
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .as_ref()
+            .map(|s| s.pid as i32)
+        else {
+            return Vec::new();
+        };
+        let mut pids = vec![root];
+        if let Ok(entries) = std::fs::read_dir("/proc") {
+            for e in entries.flatten() {
+                let Ok(pid) = e.file_name().to_string_lossy().parse::<i32>() else {
+                    continue;
+                };
+                let stat = std::fs::read_to_string(e.path().join("stat")).unwrap_or_default();
+                // pid (comm) state ppid …; comm may hold spaces.
+                let ppid = stat
+                    .rsplit_once(')')
+                    .and_then(|(_, rest)| rest.split_whitespace().nth(1))
+                    .and_then(|p| p.parse::<i32>().ok());
+                if ppid == Some(root) {
+                    pids.push(pid);
+                }
+            }
+        }
+        pids
+    }
+
+    /// SIGSTOP to every server process: connections stay open and nothing
+    /// answers (a hung database).
+    pub fn freeze(&self) {
+        for pid in self.processes() {
+            // SAFETY: kill has no memory-safety preconditions.
+            unsafe { libc::kill(pid, libc::SIGSTOP) };
+        }
+    }
+
+    /// SIGCONT to every server process.
+    pub fn thaw(&self) {
+        for pid in self.processes() {
+            // SAFETY: kill has no memory-safety preconditions.
+            unsafe { libc::kill(pid, libc::SIGCONT) };
+        }
+    }
+}
+
+impl Drop for OwnCluster {
+    fn drop(&mut self) {
+        self.crash();
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
 }
 
 /// A certificate authority and a server certificate for 127.0.0.1 signed
@@ -333,7 +548,8 @@ fn remove_stale_clusters() {
     };
     for e in entries.flatten() {
         let name = e.file_name().to_string_lossy().to_string();
-        if let Some(pid) = name.strip_prefix("heatseek-pg-") {
+        if let Some(rest) = name.strip_prefix("heatseek-pg-") {
+            let pid = rest.split('-').next().unwrap_or("");
             if pid.parse::<u32>().is_ok() && !Path::new("/proc").join(pid).exists() {
                 let _ = std::fs::remove_dir_all(e.path());
             }
@@ -341,23 +557,22 @@ fn remove_stale_clusters() {
     }
 }
 
-fn wait_ready(c: &Cluster, log: &Path) -> Result<(), String> {
-    let url = c.url("postgres");
+fn wait_ready(url: &str, log: &Path) -> Result<(), String> {
     let started = Instant::now();
     loop {
-        let u = url.clone();
+        let u = url.to_string();
         let ok = std::thread::spawn(move || postgres::Client::connect(&u, postgres::NoTls).is_ok())
             .join()
             .unwrap_or(false);
         if ok {
             return Ok(());
         }
-        if started.elapsed() > Duration::from_secs(30) {
+        if started.elapsed() > Duration::from_secs(60) {
             return Err(format!(
-                "the test PostgreSQL did not accept connections in 30 s; its log:\n{}",
+                "the test PostgreSQL did not accept connections in 60 s; its log:\n{}",
                 std::fs::read_to_string(log).unwrap_or_default()
             ));
         }
-        std::thread::sleep(Duration::from_millis(100));
+        std::thread::sleep(Duration::from_millis(50));
     }
 }

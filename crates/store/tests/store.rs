@@ -11,6 +11,8 @@ use heatseek_store::{
     StoreOptions, TaskKind, TaskStatus, PG_SCHEMA_VERSION, SCHEMA_VERSION,
 };
 
+#[path = "store/bad_day.rs"]
+mod bad_day;
 #[path = "store/leases.rs"]
 mod leases;
 

@@ -3,7 +3,7 @@
 
 #![allow(dead_code)]
 
-use std::io::{BufRead, BufReader, Read};
+use std::io::{BufRead, BufReader, Read, Write};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -189,4 +189,113 @@ pub fn multipart(files: &[(&str, &str, &[u8])]) -> (Vec<u8>, String) {
     }
     body.extend_from_slice(format!("--{boundary}--\r\n").as_bytes());
     (body, format!("multipart/form-data; boundary={boundary}"))
+}
+
+/// A `heatseek worker` process, its log in a file.
+pub struct WorkerProcess {
+    pub child: Child,
+    pub log: std::path::PathBuf,
+}
+
+impl WorkerProcess {
+    pub fn start(dir: &Path, name: &str, env: &[(&str, &str)]) -> WorkerProcess {
+        Self::start_with(dir, name, env, false)
+    }
+
+    /// A worker whose stdin is a pipe ([`WorkerProcess::send`]), for the
+    /// fault points that hold until a line arrives.
+    pub fn start_held(dir: &Path, name: &str, env: &[(&str, &str)]) -> WorkerProcess {
+        Self::start_with(dir, name, env, true)
+    }
+
+    /// Writes `line` to the worker's stdin.
+    pub fn send(&mut self, line: &str) {
+        let stdin = self.child.stdin.as_mut().expect("started with start_held");
+        writeln!(stdin, "{line}").unwrap();
+        stdin.flush().unwrap();
+    }
+
+    /// How many times `text` occurs in the log.
+    pub fn count(&self, text: &str) -> usize {
+        self.log().matches(text).count()
+    }
+
+    fn start_with(dir: &Path, name: &str, env: &[(&str, &str)], piped: bool) -> WorkerProcess {
+        let log = dir.join(format!("{name}.log"));
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_heatseek"));
+        cmd.arg("worker")
+            .arg("--data")
+            .arg(dir.join(name))
+            .args(["--health-s", "1"])
+            .env("HEATSEEK_LOG", "info")
+            .env("HEATSEEK_WORKER__AUTO_TRAIN_AFTER", "0")
+            .env("HEATSEEK_PIPELINE__EIGENPAIRS", "120")
+            .env("HEATSEEK_PIPELINE__THREADS", "1")
+            .stdin(if piped { Stdio::piped() } else { Stdio::null() })
+            .stdout(Stdio::null())
+            .stderr(std::fs::File::create(&log).unwrap());
+        for (k, v) in env {
+            cmd.env(k, v);
+        }
+        WorkerProcess {
+            child: cmd.spawn().expect("spawn heatseek worker"),
+            log,
+        }
+    }
+
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    pub fn log(&self) -> String {
+        let mut s = String::new();
+        if let Ok(mut f) = std::fs::File::open(&self.log) {
+            let _ = f.read_to_string(&mut s);
+        }
+        s
+    }
+
+    /// SIGTERM, and a clean exit within a minute; returns the log.
+    pub fn stop(mut self) -> String {
+        let status = terminate(&mut self.child, "worker");
+        let log = self.log();
+        assert!(status.success(), "clean exit, got {status}: {log}");
+        std::mem::forget(self);
+        log
+    }
+}
+
+impl Drop for WorkerProcess {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// A SQL query's first column of every row, as text (the test reads the
+/// lease columns, which the HTTP API does not show).
+pub fn sql(url: &str, query: &str) -> Vec<String> {
+    let (url, query) = (url.to_string(), query.to_string());
+    std::thread::spawn(move || {
+        let mut c = postgres::Client::connect(&url, postgres::NoTls).unwrap();
+        c.query(query.as_str(), &[])
+            .unwrap()
+            .iter()
+            .map(|r| r.get::<_, String>(0))
+            .collect()
+    })
+    .join()
+    .unwrap()
+}
+
+/// Polls `f` until it is true; returns how long it took, or panics after `limit`.
+pub fn within(limit: Duration, what: &str, mut f: impl FnMut() -> bool) -> Duration {
+    let start = Instant::now();
+    loop {
+        if f() {
+            return start.elapsed();
+        }
+        assert!(start.elapsed() < limit, "{what}: not within {limit:?}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
 }

@@ -21,7 +21,7 @@ fn two_processes() -> (String, PgStore, PgStore) {
 }
 
 /// The shape a finished ingest task stores (encoded under `version`).
-fn outcome(task: &Task, version: Option<u32>) -> IngestedShape {
+pub fn outcome(task: &Task, version: Option<u32>) -> IngestedShape {
     let TaskKind::Ingest(t) = &task.kind else {
         panic!("not an ingest task")
     };
@@ -36,7 +36,7 @@ fn outcome(task: &Task, version: Option<u32>) -> IngestedShape {
     }
 }
 
-fn succeeded(mut task: Task) -> Task {
+pub fn succeeded(mut task: Task) -> Task {
     task.status = TaskStatus::Succeeded;
     task
 }

@@ -1,0 +1,198 @@
+//! Committing an ingest task's shape, duplicate checks, deletes.
+
+use heatseek_mesh::{same_content, Input, LoadOptions, Mesh, MeshDigest};
+use heatseek_store::{
+    now_ms, DuplicatePolicy, IngestedShape, ShapeId, ShapeRecord, Task, TaskKind, VocabularyRecord,
+};
+
+use super::{Committed, Library, LibraryError, DUPLICATE_TOLERANCE};
+use crate::pipeline::Processed;
+
+impl Library {
+    /// The stored shape whose mesh is the same content as `mesh` (digest
+    /// `digest`), if any: candidates by the digest's exact key and tolerant
+    /// measures, then decided vertex by vertex against the stored shape's
+    /// upload, loaded with `load` (a shape whose upload was not kept is
+    /// decided by its digest alone). The lowest such id.
+    pub fn duplicate_of(
+        &self,
+        mesh: &Mesh,
+        digest: &MeshDigest,
+        load: &LoadOptions,
+    ) -> Result<Option<ShapeId>, LibraryError> {
+        Ok(self.duplicate_among(mesh, digest, load, &[])?.0)
+    }
+
+    /// [`Library::duplicate_of`] over the candidates not in `examined`;
+    /// also returns every candidate it looked at (content never changes, so
+    /// a candidate that did not match never will).
+    pub(super) fn duplicate_among(
+        &self,
+        mesh: &Mesh,
+        digest: &MeshDigest,
+        load: &LoadOptions,
+        examined: &[ShapeId],
+    ) -> Result<(Option<ShapeId>, Vec<ShapeId>), LibraryError> {
+        let mut candidates = self
+            .digests
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .get(&digest.key())
+            .cloned()
+            .unwrap_or_default();
+        candidates.retain(|id| !examined.contains(id));
+        candidates.sort_unstable();
+        let mut looked = examined.to_vec();
+        for id in candidates {
+            looked.push(id);
+            let Some(record) = self.store.shape(id)? else {
+                continue;
+            };
+            if !record.digest.as_ref().is_some_and(|d| d.matches(digest)) {
+                continue;
+            }
+            let upload = if record.upload_kept {
+                self.store.upload(&record.content_hash)?
+            } else {
+                None
+            };
+            let Some(bytes) = upload else {
+                return Ok((Some(id), looked));
+            };
+            let input = Input {
+                bytes: &bytes,
+                name: record.file_name.as_deref().or(Some(record.name.as_str())),
+                format: record.format.parse().ok(),
+                folder: None,
+            };
+            if let Ok(stored) = heatseek_mesh::load(&input, load) {
+                if same_content(mesh, &stored.mesh, DUPLICATE_TOLERANCE) {
+                    return Ok((Some(id), looked));
+                }
+            }
+        }
+        Ok((None, looked))
+    }
+
+    /// Stores the result of an ingest task and adds it to the indexes. The
+    /// encoding is made (exactly, from `processed`) under the vocabulary
+    /// current at commit time, so a switch during processing cannot leave
+    /// the shape under an old version.
+    ///
+    /// The mesh is checked against the stored shapes
+    /// ([`Library::duplicate_of`], with the load options `load`) before the
+    /// writer lock, where a candidate's upload may be loaded, and again
+    /// under it for shapes committed in between, so that two uploads of one
+    /// mesh processed at once are told apart too: the task records the
+    /// shape it repeats, and with [`DuplicatePolicy::Skip`] it finishes
+    /// without storing a shape.
+    ///
+    /// In a shared store another process may switch the vocabulary between
+    /// the encoding and the commit; the store then refuses the commit, and
+    /// it is made again after following the switch.
+    pub fn commit(
+        &self,
+        task: &mut Task,
+        processed: &Processed,
+        load: &LoadOptions,
+    ) -> Result<Committed, LibraryError> {
+        let mut round = 0;
+        loop {
+            match self.commit_once(task, processed, load) {
+                Err(LibraryError::Store(heatseek_store::StoreError::StaleVocabulary {
+                    ..
+                })) if round < 10 => {
+                    round += 1;
+                    self.catch_up()?;
+                }
+                r => return r,
+            }
+        }
+    }
+
+    pub(super) fn commit_once(
+        &self,
+        task: &mut Task,
+        processed: &Processed,
+        load: &LoadOptions,
+    ) -> Result<Committed, LibraryError> {
+        let TaskKind::Ingest(ingest) = &task.kind else {
+            return Err(LibraryError::Training("not an ingest task".into()));
+        };
+        let ingest = ingest.clone();
+        let record = ShapeRecord {
+            id: ingest.shape,
+            name: ingest.name.clone(),
+            file_name: ingest.file_name.clone(),
+            format: processed.format.name().to_string(),
+            content_hash: ingest.upload.clone(),
+            upload_bytes: ingest.upload_bytes,
+            upload_kept: ingest.keep_upload,
+            created_ms: now_ms(),
+            collection: ingest.collection.clone(),
+            stats: processed.stats.clone(),
+            repair: processed.repair.clone(),
+            spectrum: processed.spectrum_info.clone(),
+            shape_dna: processed.shape_dna.clone(),
+            digest: Some(processed.digest.clone()),
+            resolution: Some(processed.resolution.clone()),
+            eigen_attempts: processed.eigen_attempts,
+        };
+        // Encode outside the writer lock (it costs as much as the signature),
+        // then again under it only if a switch came in between.
+        let encode = |v: &VocabularyRecord| -> Result<_, LibraryError> {
+            Ok((v.version, processed.encode(&v.vocabulary, v.ssbof_time)?))
+        };
+        // On a shared store, shapes other processes committed until now are
+        // taken in first, so that the duplicate check below knows them (two
+        // commits of one mesh at the same moment can still miss each other).
+        // A change the follower is stuck at (reported by it) does not hold
+        // up the commit; a store that is away does.
+        if let Err(e) = self.catch_up() {
+            if e.is_transient() {
+                return Err(e);
+            }
+        }
+        let early = self.vocabulary().map(|v| encode(&v)).transpose()?;
+        let (mesh, digest) = (&processed.mesh, &processed.digest);
+        // The task's own shape is never its duplicate: a commit repeated
+        // after its answer was lost finds its first try in the feed.
+        let (found, examined) = self.duplicate_among(mesh, digest, load, &[ingest.shape])?;
+        let _w = self.lock_writer();
+        task.duplicate_of = match found {
+            Some(id) if self.contains(id) => Some(id),
+            // Deleted meanwhile, or none: only shapes not yet looked at.
+            _ => self.duplicate_among(mesh, digest, load, &examined)?.0,
+        };
+        if let (Some(of), DuplicatePolicy::Skip) = (task.duplicate_of, ingest.on_duplicate) {
+            self.store.finish_ingest(task, None)?;
+            return Ok(Committed::Skipped { duplicate_of: of });
+        }
+        let encoding = match (self.vocabulary(), early) {
+            (None, _) => None,
+            (Some(v), Some(e)) if e.0 == v.version => Some(e),
+            (Some(v), _) => Some(encode(&v)?),
+        };
+        let shape = IngestedShape {
+            record: record.clone(),
+            summary: processed.summary.clone(),
+            encoding,
+            thumbnail: processed.thumbnail.clone(),
+        };
+        crate::fault::point("commit.before");
+        self.store.finish_ingest(task, Some(&shape))?;
+        crate::fault::point("commit.stored");
+        if !self.contains(record.id) {
+            self.insert_stored(&record, shape.encoding.as_ref().map(|(_, e)| e))?;
+        }
+        Ok(Committed::Stored(Box::new(record)))
+    }
+
+    /// Removes a shape from the store and the indexes.
+    pub fn delete(&self, id: ShapeId) -> Result<Option<ShapeRecord>, LibraryError> {
+        let _w = self.lock_writer();
+        let removed = self.store.delete_shape(id)?;
+        self.forget(id);
+        Ok(removed)
+    }
+}

@@ -1,0 +1,271 @@
+//! What searches read ([`Snapshot`]), and loading it from the store.
+
+use std::collections::{HashMap, HashSet};
+use std::sync::Arc;
+use std::time::Instant;
+
+use heatseek_index::{Index, Metric};
+use heatseek_store::{Encoding, ShapeId, ShapeRecord, Store, VocabularyRecord};
+
+use super::{LibraryError, Method};
+use crate::pipeline::{reencode, PipelineParams};
+use crate::ranking::{normalize_bag, BagNormalization, RankingParams};
+
+pub(super) struct Entry {
+    pub(super) name: Arc<str>,
+    pub(super) tag: u32,
+    /// The digest key (see [`Library::digests`]), to forget it on delete.
+    pub(super) digest: Option<[u64; 3]>,
+}
+
+/// What searches read: one consistent version of everything.
+pub(super) struct Snapshot {
+    pub(super) vocabulary: Option<Arc<VocabularyRecord>>,
+    pub(super) bof: Option<Index>,
+    pub(super) ssbof: Option<Index>,
+    pub(super) dna: Index,
+    pub(super) shapes: HashMap<ShapeId, Entry>,
+    /// Collection name → index tag (0 = no collection).
+    pub(super) collections: HashMap<String, u32>,
+}
+
+/// Libraries this large get the SS-BoF index's 8-bit codes (exact
+/// pre-filter); below it the plain scan is already fast.
+pub(super) const CODES_FROM: usize = 20_000;
+
+impl Snapshot {
+    pub(super) fn tag_for(&mut self, collection: Option<&str>) -> u32 {
+        match collection {
+            None => 0,
+            Some(c) => {
+                let next = self.collections.len() as u32 + 1;
+                *self.collections.entry(c.to_string()).or_insert(next)
+            }
+        }
+    }
+
+    /// Adds a stored encoding as the indexes hold it (`normalization`:
+    /// `[ranking] bag_normalization`).
+    pub(super) fn insert_encoding(
+        &mut self,
+        id: ShapeId,
+        tag: u32,
+        e: &Encoding,
+        normalization: BagNormalization,
+    ) -> Result<(), LibraryError> {
+        if let (Some(bof), Some(ssbof)) = (&mut self.bof, &mut self.ssbof) {
+            bof.insert_tagged(id, tag, &normalize_bag(&e.bof, normalization))?;
+            ssbof.insert_tagged(id, tag, &normalize_bag(&e.ssbof, normalization))?;
+        }
+        Ok(())
+    }
+
+    /// Drops the neighbourhood scales once the library has outgrown
+    /// `[ranking] neighbourhood_max_shapes` (see [`finish_indexes`]).
+    pub(super) fn bound_neighbourhoods(&mut self, ranking: &RankingParams) {
+        if let (Some(bof), Some(ssbof)) = (&mut self.bof, &mut self.ssbof) {
+            if bof.neighbourhood_k().is_some() && neighbourhood_k(ranking, bof.len()) == 0 {
+                bof.keep_neighbourhoods(0);
+                ssbof.keep_neighbourhoods(0);
+                tracing::warn!(
+                    shapes = bof.len(),
+                    max = ranking.neighbourhood_max_shapes,
+                    "the library outgrew [ranking] neighbourhood_max_shapes: BoF and SS-BoF \
+                     rank without neighbourhood scaling from now on"
+                );
+            }
+        }
+    }
+
+    /// The index a method searches (`None`: a bag method before any
+    /// vocabulary).
+    pub(super) fn index(&self, method: Method) -> Option<&Index> {
+        match method {
+            Method::Shapedna => Some(&self.dna),
+            Method::Bof => self.bof.as_ref(),
+            Method::Ssbof => self.ssbof.as_ref(),
+        }
+    }
+}
+
+/// A signature with its parameters, for messages.
+pub(super) fn signature_name(s: &heatseek_descriptor::SignatureParams) -> String {
+    format!("{s:?}")
+}
+
+pub(super) fn encoding_indexes(
+    words: usize,
+    capacity: usize,
+) -> Result<(Index, Index), LibraryError> {
+    Ok((
+        Index::with_capacity(Metric::L1, words, capacity)?,
+        Index::with_capacity(Metric::L1, words * (words + 1) / 2, capacity)?,
+    ))
+}
+
+/// Readies freshly filled encoding indexes for searching: the SS-BoF codes
+/// of a large library, and the neighbourhood scales of `[ranking]
+/// neighbourhood` while the library is within `neighbourhood_max_shapes`.
+pub(super) fn finish_indexes(bof: &mut Index, ssbof: &mut Index, ranking: &RankingParams) {
+    if ssbof.len() >= CODES_FROM {
+        ssbof.build_codes();
+    }
+    let k = neighbourhood_k(ranking, bof.len());
+    if k > 0 {
+        let started = Instant::now();
+        bof.keep_neighbourhoods(k);
+        ssbof.keep_neighbourhoods(k);
+        tracing::debug!(
+            shapes = bof.len(),
+            ms = started.elapsed().as_secs_f64() * 1e3,
+            "neighbourhood scales built"
+        );
+    } else {
+        bof.keep_neighbourhoods(0);
+        ssbof.keep_neighbourhoods(0);
+    }
+}
+
+/// The neighbourhood k for a library of `shapes` (0: no scaling).
+pub(super) fn neighbourhood_k(ranking: &RankingParams, shapes: usize) -> usize {
+    if shapes > ranking.neighbourhood_max_shapes {
+        0
+    } else {
+        ranking.neighbourhood
+    }
+}
+
+/// What [`load`] read: the snapshot, the digests' candidates, and the
+/// feed position they are current to.
+pub(super) struct Loaded {
+    pub(super) snapshot: Snapshot,
+    pub(super) digests: HashMap<[u64; 3], Vec<ShapeId>>,
+    pub(super) cursor: u64,
+}
+
+/// Reads everything searches need from the store: records, the current
+/// vocabulary and its encodings (indexes only if `indexes`). Shapes without
+/// an encoding under the current vocabulary (none, unless a crash
+/// interrupted a write) are re-encoded from their summaries and the
+/// encodings written back.
+pub(super) fn load(
+    store: &Arc<dyn Store>,
+    params: &PipelineParams,
+    ranking: &RankingParams,
+    indexes: bool,
+) -> Result<Loaded, LibraryError> {
+    // A shared store: the feed position is read before the load, so that
+    // writes made during it are applied (again, harmlessly) afterwards.
+    let cursor = store.change_head()?;
+    let current = store.current_vocabulary()?;
+    let vocabulary = match current {
+        Some(v) => Some(Arc::new(store.vocabulary(v)?.ok_or_else(|| {
+            heatseek_store::StoreError::Corrupt(format!("current vocabulary {v} is missing"))
+        })?)),
+        None => None,
+    };
+    if let Some(v) = &vocabulary {
+        if v.vocabulary.signature != params.signature {
+            return Err(LibraryError::SignatureMismatch {
+                store: signature_name(&v.vocabulary.signature),
+                config: signature_name(&params.signature),
+            });
+        }
+    }
+    let count = store.shape_count()?;
+    let mut snap = Snapshot {
+        vocabulary: vocabulary.clone(),
+        bof: None,
+        ssbof: None,
+        dna: Index::with_capacity(
+            Metric::L2,
+            params.shape_dna,
+            if indexes { count } else { 0 },
+        )?,
+        shapes: HashMap::with_capacity(count),
+        collections: HashMap::new(),
+    };
+    if let (Some(v), true) = (&vocabulary, indexes) {
+        let (bof, ssbof) = encoding_indexes(v.vocabulary.words(), count)?;
+        snap.bof = Some(bof);
+        snap.ssbof = Some(ssbof);
+    }
+    let mut records = Vec::new();
+    let mut digests: HashMap<[u64; 3], Vec<ShapeId>> = HashMap::new();
+    store.scan_shapes(&mut |r: ShapeRecord| {
+        if let Some(d) = &r.digest {
+            digests.entry(d.key()).or_default().push(r.id);
+        }
+        records.push((
+            r.id,
+            r.name,
+            r.collection,
+            r.shape_dna,
+            r.digest.map(|d| d.key()),
+        ));
+        Ok(())
+    })?;
+    for (id, name, collection, dna, digest) in records {
+        let tag = snap.tag_for(collection.as_deref());
+        if indexes {
+            snap.dna.insert_tagged(id, tag, &dna)?;
+        }
+        snap.shapes.insert(
+            id,
+            Entry {
+                name: name.into(),
+                tag,
+                digest,
+            },
+        );
+    }
+    if let (Some(v), true) = (&vocabulary, indexes) {
+        let mut encoded = Vec::with_capacity(count);
+        store.scan_encodings(v.version, &mut |id, e| {
+            encoded.push((id, e));
+            Ok(())
+        })?;
+        let mut seen = HashSet::with_capacity(encoded.len());
+        for (id, e) in encoded {
+            if let Some(tag) = snap.shapes.get(&id).map(|s| s.tag) {
+                snap.insert_encoding(id, tag, &e, ranking.bag_normalization)?;
+                seen.insert(id);
+            }
+        }
+        let missing: Vec<ShapeId> = snap
+            .shapes
+            .keys()
+            .filter(|id| !seen.contains(id))
+            .copied()
+            .collect();
+        let mut batch = Vec::new();
+        for id in missing {
+            if let Some(summary) = store.summary(id)? {
+                let e = reencode(&summary, &v.vocabulary, v.ssbof_time)?;
+                let tag = snap.shapes[&id].tag;
+                snap.insert_encoding(id, tag, &e, ranking.bag_normalization)?;
+                batch.push((id, e));
+            }
+        }
+        if !batch.is_empty() {
+            store.put_encodings(v.version, &batch)?;
+            store.flush()?;
+        }
+        if let (Some(bof), Some(ssbof)) = (&mut snap.bof, &mut snap.ssbof) {
+            finish_indexes(bof, ssbof, ranking);
+            if bof.neighbourhood_k().is_none() && ranking.neighbourhood > 0 {
+                tracing::warn!(
+                    shapes = bof.len(),
+                    max = ranking.neighbourhood_max_shapes,
+                    "the library is larger than [ranking] neighbourhood_max_shapes: \
+                     BoF and SS-BoF rank without neighbourhood scaling"
+                );
+            }
+        }
+    }
+    Ok(Loaded {
+        snapshot: snap,
+        digests,
+        cursor,
+    })
+}
