@@ -113,7 +113,7 @@ pub(crate) fn write_fixture(db: &sled::Db, shapes: &[V1ShapeRecord]) {
         tree.insert(s.id.to_be_bytes(), encode(V1_SHAPE_LAYOUT, s).unwrap())
             .unwrap();
     }
-    crate::schema::write_version(db, 1).unwrap();
+    crate::codec::write_version(db, 1).unwrap();
 }
 
 #[cfg(test)]

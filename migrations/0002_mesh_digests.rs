@@ -304,7 +304,7 @@ mod tests {
                 )
                 .unwrap();
         }
-        crate::schema::write_version(&db, 2).unwrap();
+        crate::codec::write_version(&db, 2).unwrap();
         db.flush().unwrap();
         off
     }

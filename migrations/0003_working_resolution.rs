@@ -124,7 +124,7 @@ mod tests {
             encode(V3_SHAPE_LAYOUT, &v3(record(2))).unwrap()
         };
         shapes.insert(2u64.to_be_bytes(), r2).unwrap();
-        crate::schema::write_version(&db, 3).unwrap();
+        crate::codec::write_version(&db, 3).unwrap();
         db.flush().unwrap();
     }
 

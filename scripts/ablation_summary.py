@@ -14,7 +14,7 @@ import sys
 out = sys.argv[1] if len(sys.argv) > 1 else 'ablation'
 json_out = sys.argv[2] if len(sys.argv) > 2 else None
 
-# What each configuration name means (scripts in the README's study).
+# What each configuration name means (scripts in docs/studies/2026-12-13-retrieval-study.md).
 DESCRIBE = {
     'paper': "the paper, literally: HKS (eq. 3-4) t = 1024·1.32^i, 6 scales; V = 48; soft σ = 2 × median centre distance (Sec. 3.3); SS-BoF t = 1024; raw bags, L1",
     'hks-size': "HKS; σ = 2 × median cluster size (Sec. 4); raw bags (heatseek's previous default)",

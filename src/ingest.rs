@@ -16,8 +16,8 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
-use heatseek_ingest::{Library, Worker};
-use heatseek_store::{content_hash, now_ms, NewUpload, RetrainTask, Task, TaskKind, TaskStatus};
+use heatseek_ingest::{Library, Retrained, Worker};
+use heatseek_store::{content_hash, NewUpload, RetrainTask, Task, TaskKind, TaskStatus};
 use serde_json::json;
 
 use crate::config::Config;
@@ -188,11 +188,9 @@ fn emit(json: bool, value: serde_json::Value) {
     }
 }
 
+/// A local bulk ingest (`--server` goes to `remote::ingest` instead).
 pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     let start = Instant::now();
-    if let Some(url) = &args.server {
-        return crate::remote::ingest(args, url, &collect(&args.paths)?);
-    }
     let mut config = args.store.config()?;
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let jobs = args.jobs.unwrap_or(cores).max(1);
@@ -427,7 +425,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
                 eprintln!("training a vocabulary on {} shapes…", library.len());
             }
             let lease = Duration::from_secs(config.worker.lease_s.max(1));
-            let v = retrain_as_task(&library, RetrainTask::default(), args.json, None, lease)?;
+            let v = retrain_as_task(&library, RetrainTask::default(), args.json, lease)?;
             trained = Some(v);
         }
     }
@@ -483,109 +481,38 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     })
 }
 
-/// Runs a retrain as a recorded task: enqueued (acknowledged), processing,
-/// then succeeded or failed. A crash leaves it `processing`, and the next
-/// worker start runs it again.
+/// Runs a retrain as a recorded task ([`heatseek_ingest::retrain_as_task`]),
+/// reporting its steps; returns the vocabulary version now current.
 fn retrain_as_task(
     library: &Library,
     request: RetrainTask,
     json: bool,
-    pause_before_switch: Option<Duration>,
     lease: Duration,
 ) -> anyhow::Result<u32> {
-    let store = library.store();
-    let queued = store.enqueue_retrain(request.clone())?;
-    // On a shared store the task is leased (renewed below while it runs), so
-    // that if this process dies a worker runs it again.
-    // While another retrain runs (one at a time) the claim waits; a worker
-    // may then take this task, and its result is reported.
-    let mut waiting = false;
-    let mut task = loop {
-        if let Some(t) = store.claim_task(queued.id, lease)? {
-            break t;
-        }
-        match store.task(queued.id)? {
-            None => anyhow::bail!("retrain task {} vanished", queued.id),
-            Some(t) if t.status == TaskStatus::Succeeded => {
-                library.catch_up()?;
-                let v = t.vocabulary.unwrap_or(0);
-                emit(
-                    json,
-                    json!({"event": "trained", "task": t.id, "vocabulary": v, "by": "another process"}),
-                );
-                return Ok(v);
-            }
-            Some(t) if t.status == TaskStatus::Failed => anyhow::bail!(
-                "retrain task {} failed in another process: {}",
-                t.id,
-                t.error.map(|e| e.message).unwrap_or_default()
-            ),
-            Some(_) => {}
-        }
-        if !waiting {
-            waiting = true;
-            tracing::warn!(
-                task = queued.id,
-                "another retrain is running (one at a time): waiting for it"
-            );
-        }
-        std::thread::sleep(Duration::from_millis(500));
-    };
-    let renewing = Arc::new(std::sync::atomic::AtomicBool::new(store.shared()));
-    let renewer = {
-        let (store, renewing) = (store.clone(), renewing.clone());
-        std::thread::spawn(move || {
-            let mut last = Instant::now();
-            while renewing.load(std::sync::atomic::Ordering::SeqCst) {
-                std::thread::sleep(Duration::from_millis(100));
-                if last.elapsed() >= lease / 3 {
-                    last = Instant::now();
-                    if let Err(e) = store.renew_leases(lease) {
-                        tracing::warn!(error = %e, "cannot renew the retrain's lease");
-                    }
-                }
-            }
-        })
-    };
-    let start = Instant::now();
-    let result = library.retrain_with_hook(&request, &mut |step| {
+    let done = heatseek_ingest::retrain_as_task(library, request, lease, &mut |task, step| {
         emit(
             json,
-            json!({"event": "retrain", "step": step, "task": task.id}),
+            json!({"event": "retrain", "step": step, "task": task}),
         );
-        if step == "encoded" {
-            if let Some(p) = pause_before_switch {
-                std::thread::sleep(p);
-            }
-        }
-    });
-    renewing.store(false, std::sync::atomic::Ordering::SeqCst);
-    let _ = renewer.join();
-    task.finished_ms = Some(now_ms());
-    task.stages = vec![heatseek_store::Stage {
-        name: "retrain".into(),
-        ms: start.elapsed().as_secs_f64() * 1e3,
-    }];
-    match result {
-        Ok(v) => {
-            task.status = TaskStatus::Succeeded;
-            task.vocabulary = Some(v.version);
-            store.put_task(&task)?;
+    })?;
+    Ok(match done {
+        Retrained::ByAnother { task, vocabulary } => {
             emit(
                 json,
-                json!({"event": "trained", "task": task.id, "vocabulary": v.version,
+                json!({"event": "trained", "task": task, "vocabulary": vocabulary, "by": "another process"}),
+            );
+            vocabulary
+        }
+        Retrained::Here { task, record: v } => {
+            emit(
+                json,
+                json!({"event": "trained", "task": task, "vocabulary": v.version,
                        "words": v.vocabulary.words(), "sigma": v.vocabulary.sigma,
                        "shapes": v.trained_on, "ms": v.train_ms}),
             );
-            Ok(v.version)
+            v.version
         }
-        Err(e) => {
-            task.status = TaskStatus::Failed;
-            task.error = Some(heatseek_ingest::worker::error_of(&e));
-            store.put_task(&task)?;
-            Err(e.into())
-        }
-    }
+    })
 }
 
 #[derive(clap::Args)]
@@ -603,10 +530,6 @@ pub struct RetrainArgs {
     /// One JSON event per line on stdout.
     #[arg(long)]
     json: bool,
-    /// Testing hook: sleep this long between writing the new encodings and
-    /// the switch (to kill the process there).
-    #[arg(long, hide = true)]
-    debug_pause_before_switch_ms: Option<u64>,
 }
 
 pub fn retrain(args: &RetrainArgs) -> anyhow::Result<ExitCode> {
@@ -620,7 +543,6 @@ pub fn retrain(args: &RetrainArgs) -> anyhow::Result<ExitCode> {
             seed: args.seed,
         },
         args.json,
-        args.debug_pause_before_switch_ms.map(Duration::from_millis),
         Duration::from_secs(config.worker.lease_s.max(1)),
     )?;
     if !args.json {

@@ -83,7 +83,10 @@ fn main() -> ExitCode {
         Command::Serve(args) => serve::run(&args),
         Command::Worker(args) => worker::run(&args),
         Command::Inspect(args) => inspect::run(&args),
-        Command::Ingest(args) => ingest::run(&args),
+        Command::Ingest(args) => match &args.server {
+            Some(url) => ingest::collect(&args.paths).and_then(|f| remote::ingest(&args, url, &f)),
+            None => ingest::run(&args),
+        },
         Command::Retrain(args) => ingest::retrain(&args),
         Command::Search(args) => search::run(&args),
         Command::Eval(args) => eval::run(&args),

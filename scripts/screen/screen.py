@@ -1,4 +1,4 @@
-"""Screens encoding and distance variants outside the engine (README,
+"""Screens encoding and distance variants outside the engine (docs/studies/2026-12-13-retrieval-study.md,
 retrieval quality). Not the engine's numbers: a research aid.
 
     cargo run --release -p heatseek-ingest --example dump_spectra -- bench dump

@@ -6,7 +6,7 @@
 use std::path::Path;
 use std::process::Command;
 
-use crate::common::{get, Server};
+use crate::common::{get, succeeds, Server};
 use heatseek_mesh::shapes::{bent, capsule, ellipsoid, rotation, torus, transformed};
 use heatseek_mesh::write::{self, GltfOptions};
 use serde_json::Value;
@@ -132,18 +132,13 @@ fn bulk_ingest_search_offline_and_through_the_server() {
         [0.0; 3],
     );
     std::fs::write(&query, write::off(&q)).unwrap();
-    let table = heatseek()
-        .arg("search")
-        .arg(&query)
-        .arg("--data")
-        .arg(&data)
-        .args(["--k", "3"])
-        .output()
-        .unwrap();
-    assert!(
-        table.status.success(),
-        "{}",
-        String::from_utf8_lossy(&table.stderr)
+    let table = succeeds(
+        heatseek()
+            .arg("search")
+            .arg(&query)
+            .arg("--data")
+            .arg(&data)
+            .args(["--k", "3"]),
     );
     let text = String::from_utf8(table.stdout).unwrap();
     assert_eq!(
@@ -174,17 +169,13 @@ fn bulk_ingest_search_offline_and_through_the_server() {
 
     // Through the server: the same answer.
     let server = Server::start(&data, &[]);
-    let remote = heatseek()
-        .arg("search")
-        .arg(&query)
-        .args(["--server", &server.base, "--k", "5", "--json"])
-        .output()
-        .unwrap();
-    assert!(
-        remote.status.success(),
-        "{}",
-        String::from_utf8_lossy(&remote.stderr)
-    );
+    let remote = succeeds(heatseek().arg("search").arg(&query).args([
+        "--server",
+        &server.base,
+        "--k",
+        "5",
+        "--json",
+    ]));
     let remote: Value = serde_json::from_slice(&remote.stdout).unwrap();
     assert_eq!(remote["matches"], offline["matches"]);
 
@@ -196,17 +187,13 @@ fn bulk_ingest_search_offline_and_through_the_server() {
         more.join("same-as-capsule-0.obj"),
     )
     .unwrap();
-    let out = heatseek()
-        .arg("ingest")
-        .arg(&more)
-        .args(["--server", &server.base, "--json", "--jobs", "2"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = succeeds(heatseek().arg("ingest").arg(&more).args([
+        "--server",
+        &server.base,
+        "--json",
+        "--jobs",
+        "2",
+    ]));
     let ev = events(&out.stdout);
     let done = ev.iter().find(|e| e["event"] == "done").unwrap();
     assert_eq!(done["succeeded"], 12, "{done}");
@@ -235,18 +222,13 @@ fn bulk_ingest_reports_the_same_mesh_in_other_bytes() {
     std::fs::write(second.join("torus-again.stl"), write::stl_binary(&t)).unwrap();
     let data = dir.path().join("data");
     // Kept by default, and the summary says which shape it repeats.
-    let out = heatseek()
-        .arg("ingest")
-        .arg(&first)
-        .arg("--data")
-        .arg(&data)
-        .args(["--jobs", "1", "--no-train"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let out = succeeds(
+        heatseek()
+            .arg("ingest")
+            .arg(&first)
+            .arg("--data")
+            .arg(&data)
+            .args(["--jobs", "1", "--no-train"]),
     );
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("2 ingested"), "{text}");
@@ -256,18 +238,13 @@ fn bulk_ingest_reports_the_same_mesh_in_other_bytes() {
         "{text}"
     );
     // Skipped on request: nothing stored, reported as such.
-    let out = heatseek()
-        .arg("ingest")
-        .arg(&second)
-        .arg("--data")
-        .arg(&data)
-        .args(["--json", "--no-train", "--on-duplicate", "skip"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let out = succeeds(
+        heatseek()
+            .arg("ingest")
+            .arg(&second)
+            .arg("--data")
+            .arg(&data)
+            .args(["--json", "--no-train", "--on-duplicate", "skip"]),
     );
     let ev = events(&out.stdout);
     let dup = ev

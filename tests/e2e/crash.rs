@@ -235,19 +235,17 @@ fn sigkill_test(b: Backend) {
     assert_eq!(before.matches.len(), 10);
 
     // 3. Kill a retrain after it wrote its encodings, before it switched.
-    let events = run_until(
-        heatseek().arg("retrain").arg("--data").arg(&data).args([
-            "--json",
-            "--words",
-            "8",
-            "--debug-pause-before-switch-ms",
-            "60000",
-        ]),
-        |ev| {
-            ev.iter()
-                .any(|e| e["event"] == "retrain" && e["step"] == "encoded")
-        },
+    let events = run_until_fault(
+        heatseek()
+            .arg("retrain")
+            .arg("--data")
+            .arg(&data)
+            .args(["--json", "--words", "8"]),
+        "retrain.encoded",
     );
+    assert!(events
+        .iter()
+        .any(|e| e["event"] == "retrain" && e["step"] == "encoded"));
     assert!(events.iter().all(|e| e["step"] != "switched"));
     {
         let library = check_consistent_allowing_retrain(&data, &files);

@@ -2,6 +2,7 @@
 //! real binary, then evaluate it: the report, its JSON, the ROC plots and
 //! the per-query CSV are written, and the ranking is far better than chance.
 
+use crate::common::succeeds;
 use std::process::Command;
 
 use heatseek_mesh::shapes::{bent, capsule, ellipsoid, rotation, torus, transformed};
@@ -65,38 +66,28 @@ fn make_benchmark_then_evaluate_it() {
     )
     .unwrap();
     let bench = dir.path().join("bench");
-    let out = heatseek()
-        .args(["eval", "--make-benchmark"])
-        .arg(&base)
-        .arg("--negatives")
-        .arg(&negatives)
-        .arg("--out")
-        .arg(&bench)
-        .args(["--strengths", "1"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    succeeds(
+        heatseek()
+            .args(["eval", "--make-benchmark"])
+            .arg(&base)
+            .arg("--negatives")
+            .arg(&negatives)
+            .arg("--out")
+            .arg(&bench)
+            .args(["--strengths", "1"]),
     );
     let labels = std::fs::read_to_string(bench.join("labels.tsv")).unwrap();
     // 9 poses, 6 transformations at one strength for 3 classes, 1 negative.
     assert_eq!(labels.lines().count(), 1 + 9 + 18 + 1, "{labels}");
 
     let report = dir.path().join("report");
-    let out = heatseek()
-        .arg("eval")
-        .arg(&bench)
-        .arg("--out")
-        .arg(&report)
-        .args(["--jobs", "2", "--distances"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    succeeds(
+        heatseek()
+            .arg("eval")
+            .arg(&bench)
+            .arg("--out")
+            .arg(&report)
+            .args(["--jobs", "2", "--distances"]),
     );
     let md = std::fs::read_to_string(report.join("report.md")).unwrap();
     for title in [
@@ -184,21 +175,16 @@ fn make_benchmark_then_evaluate_it() {
     let mut vocabulary = Vec::new();
     for half in ["1", "2"] {
         let out_dir = dir.path().join(format!("half{half}"));
-        let out = heatseek()
-            .arg("eval")
-            .arg(&bench)
-            .arg("--out")
-            .arg(&out_dir)
-            .arg("--data")
-            .arg(report.join("store"))
-            .args(["--half", half, "--methods", "ssbof"])
-            .args(if half == "1" { &["--retrain"][..] } else { &[] })
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
+        succeeds(
+            heatseek()
+                .arg("eval")
+                .arg(&bench)
+                .arg("--out")
+                .arg(&out_dir)
+                .arg("--data")
+                .arg(report.join("store"))
+                .args(["--half", half, "--methods", "ssbof"])
+                .args(if half == "1" { &["--retrain"][..] } else { &[] }),
         );
         let json: Value =
             serde_json::from_str(&std::fs::read_to_string(out_dir.join("report.json")).unwrap())

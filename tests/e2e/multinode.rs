@@ -1,7 +1,9 @@
 //! Several processes on one PostgreSQL database, as on several machines:
 //! two query nodes (`heatseek serve` with `worker.threads = 0`) and two
 //! `heatseek worker` processes. Uploads go to both nodes; one worker is
-//! SIGKILLed while it computes and started again. Every acknowledged upload
+//! SIGKILLed while it holds a task (stopped at its fault point
+//! `task.leased`, so the kill always falls on a task in progress) and
+//! started again. Every acknowledged upload
 //! must become exactly one succeeded shape, both nodes must rank alike, and
 //! a retrain and a delete made through one node must reach the other
 //! within 2 s. The database is a throw-away cluster the test starts
@@ -57,7 +59,13 @@ fn two_query_nodes_and_two_workers_share_one_postgresql_library() {
         .collect();
     let q1 = Server::start(&dir.path().join("q1"), &query_env);
     let q2 = Server::start(&dir.path().join("q2"), &query_env);
-    let w1 = WorkerProcess::start(dir.path(), "w1", &worker_env);
+    // w1 stops at its first task, leased and not computed, until killed.
+    let held_env: Vec<(&str, &str)> = worker_env
+        .iter()
+        .copied()
+        .chain([("HEATSEEK_TEST_FAULT", "task.leased")])
+        .collect();
+    let w1 = WorkerProcess::start(dir.path(), "w1", &held_env);
     let w2 = WorkerProcess::start(dir.path(), "w2", &worker_env);
 
     // 24 uploads, alternately through each node, acknowledged with 202.
@@ -80,16 +88,16 @@ fn two_query_nodes_and_two_workers_share_one_postgresql_library() {
 
     // SIGKILL w1 while it holds a task, then start it again.
     let owner = format!("%:{}", w1.pid());
-    let mut killed = Vec::new();
-    within(Duration::from_secs(120), "w1 computing", || {
-        killed = sql(
-            &db,
-            &format!(
-                "SELECT id::text FROM tasks WHERE status = 'processing' AND lease_owner LIKE '{owner}'"
-            ),
-        );
-        !killed.is_empty()
+    within(Duration::from_secs(120), "w1 holds a task", || {
+        w1.count("fault point task.leased reached") == 1
     });
+    let killed = sql(
+        &db,
+        &format!(
+            "SELECT id::text FROM tasks WHERE status = 'processing' AND lease_owner LIKE '{owner}'"
+        ),
+    );
+    assert_eq!(killed.len(), 1, "w1 holds one task: {killed:?}");
     let mut w1 = w1;
     w1.child.kill().unwrap();
     w1.child.wait().unwrap();

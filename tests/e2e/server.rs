@@ -515,6 +515,17 @@ fn upload_retrain_search_delete_and_restart() {
 /// Sends a request head declaring `length` bytes, then only a little of the
 /// body, and reads the status line: the server must answer without reading
 /// the rest.
+/// A request (method, path, body and its content type, headers) and the
+/// status and error code it must be answered with.
+type Refusal<'a> = (
+    &'a str,
+    String,
+    Option<(&'a [u8], &'a str)>,
+    &'a [(&'a str, &'a str)],
+    u16,
+    &'a str,
+);
+
 fn declared_length_status(base: &str, path: &str, length: u64) -> u16 {
     let addr = base.strip_prefix("http://").unwrap();
     let mut s = TcpStream::connect(addr).unwrap();
@@ -635,41 +646,57 @@ fn bad_input_gets_its_status_and_json_error_and_loses_nothing() {
     );
     assert_eq!(a.status, 200, "{}", String::from_utf8_lossy(&a.bytes));
     assert_eq!(a.json()["matches"][0]["id"], good_id);
-    // Unknown formats: by parameter and by content type.
-    let a = call(
-        "POST",
-        &server.url("/shapes?format=dwg"),
-        Some((&good, "application/octet-stream")),
-        &admin,
-    );
-    assert_eq!((a.status, a.error_code().as_str()), (415, "unknown_format"));
-    let a = call(
-        "POST",
-        &server.url("/shapes"),
-        Some((&good, "image/png")),
-        &admin,
-    );
-    assert_eq!((a.status, a.error_code().as_str()), (415, "unknown_format"));
-    // Malformed multipart bodies.
-    let a = call(
-        "POST",
-        &server.url("/shapes"),
-        Some((b"--nope\r\ngarbage", "multipart/form-data; boundary=nope")),
-        &admin,
-    );
+    // Refusals, each with its status and error code.
+    let similar = |q: &str| format!("/shapes/{good_id}/similar?{q}");
+    let tiny: &[u8] = b"v 0 0 0\n";
+    let octet = "application/octet-stream";
+    let wrong: &[(&str, &str)] = &[("Authorization", "Bearer wrong")];
+    let nope: &[(&str, &str)] = &[("Authorization", "Bearer nope")];
+    let good_id_path = format!("/shapes/{good_id}");
+    #[rustfmt::skip]
+    let refusals: Vec<Refusal> = vec![
+        // unknown formats: by parameter and by content type
+        ("POST", "/shapes?format=dwg".into(), Some((&good, octet)), &admin, 415, "unknown_format"),
+        ("POST", "/shapes".into(), Some((&good, "image/png")), &admin, 415, "unknown_format"),
+        // malformed multipart bodies
+        ("POST", "/shapes".into(), Some((b"--nope\r\ngarbage", "multipart/form-data; boundary=nope")), &admin, 400, "malformed_multipart"),
+        ("POST", "/shapes".into(), Some((b"x", "multipart/form-data")), &admin, 400, "malformed_multipart"),
+        // bad parameters and routes
+        ("GET", similar("method=magic"), None, &reader, 400, "unknown_method"),
+        ("GET", similar("k=many"), None, &reader, 400, "invalid_parameter"),
+        ("GET", "/shapes/abc".into(), None, &reader, 400, "invalid_id"),
+        ("GET", "/tasks?status=sleeping".into(), None, &reader, 400, "invalid_parameter"),
+        ("GET", "/no/such/route".into(), None, &reader, 404, "route_not_found"),
+        ("PUT", "/shapes".into(), None, &admin, 405, "method_not_allowed"),
+        ("POST", "/vocabulary/retrain".into(), Some((b"{\"words\": 1}", "application/json")), &admin, 400, "invalid_parameter"),
+        ("POST", "/vocabulary/retrain".into(), Some((b"{words", "application/json")), &admin, 400, "malformed_json"),
+        // keys: none, wrong, a read key for a write (tiny bodies: a refused
+        // request's body is not read)
+        ("POST", "/shapes?name=x.obj".into(), Some((tiny, "model/obj")), &[], 401, "missing_key"),
+        ("POST", "/shapes?name=x.obj".into(), Some((tiny, "model/obj")), wrong, 403, "invalid_key"),
+        ("POST", "/shapes?name=x.obj".into(), Some((tiny, "model/obj")), &reader, 403, "invalid_key"),
+        ("DELETE", good_id_path, None, &reader, 403, "invalid_key"),
+        ("GET", "/shapes".into(), None, &[], 401, "missing_key"),
+        ("GET", "/shapes".into(), None, nope, 403, "invalid_key"),
+        // searches by bags without a vocabulary
+        ("POST", "/search?name=q.obj".into(), Some((tiny, "model/obj")), &reader, 409, "no_vocabulary"),
+    ];
+    for (method, path, body, headers, status, code) in &refusals {
+        let a = call(method, &server.url(path), *body, headers);
+        assert_eq!(
+            (a.status, a.error_code().as_str()),
+            (*status, *code),
+            "{method} {path}: {}",
+            String::from_utf8_lossy(&a.bytes)
+        );
+        if *status == 401 {
+            assert_eq!(a.header("www-authenticate"), Some("Bearer"), "{path}");
+        }
+    }
     assert_eq!(
-        (a.status, a.error_code().as_str()),
-        (400, "malformed_multipart")
-    );
-    let a = call(
-        "POST",
-        &server.url("/shapes"),
-        Some((b"x", "multipart/form-data")),
-        &admin,
-    );
-    assert_eq!(
-        (a.status, a.error_code().as_str()),
-        (400, "malformed_multipart")
+        call("GET", &server.url("/shapes"), None, &admin).status,
+        200,
+        "the admin key reads too"
     );
     // Too large: a declared 1 GB body is refused before it is read, and a
     // body over the limit without a declared length as well.
@@ -692,113 +719,6 @@ fn bad_input_gets_its_status_and_json_error_and_loses_nothing() {
         ),
         413
     );
-    // Bad parameters and routes.
-    let a = call(
-        "GET",
-        &server.url(&format!("/shapes/{good_id}/similar?method=magic")),
-        None,
-        &reader,
-    );
-    assert_eq!((a.status, a.error_code().as_str()), (400, "unknown_method"));
-    let a = call(
-        "GET",
-        &server.url(&format!("/shapes/{good_id}/similar?k=many")),
-        None,
-        &reader,
-    );
-    assert_eq!(
-        (a.status, a.error_code().as_str()),
-        (400, "invalid_parameter")
-    );
-    let a = call("GET", &server.url("/shapes/abc"), None, &reader);
-    assert_eq!((a.status, a.error_code().as_str()), (400, "invalid_id"));
-    let a = call("GET", &server.url("/tasks?status=sleeping"), None, &reader);
-    assert_eq!(
-        (a.status, a.error_code().as_str()),
-        (400, "invalid_parameter")
-    );
-    let a = call("GET", &server.url("/no/such/route"), None, &reader);
-    assert_eq!(
-        (a.status, a.error_code().as_str()),
-        (404, "route_not_found")
-    );
-    let a = call("PUT", &server.url("/shapes"), None, &admin);
-    assert_eq!(
-        (a.status, a.error_code().as_str()),
-        (405, "method_not_allowed")
-    );
-    let a = call(
-        "POST",
-        &server.url("/vocabulary/retrain"),
-        Some((b"{\"words\": 1}", "application/json")),
-        &admin,
-    );
-    assert_eq!(
-        (a.status, a.error_code().as_str()),
-        (400, "invalid_parameter")
-    );
-    let a = call(
-        "POST",
-        &server.url("/vocabulary/retrain"),
-        Some((b"{words", "application/json")),
-        &admin,
-    );
-    assert_eq!((a.status, a.error_code().as_str()), (400, "malformed_json"));
-    // Keys: none, wrong, a read key for a write (tiny bodies: a refused
-    // request's body is not read).
-    let good: Vec<u8> = b"v 0 0 0\n".to_vec();
-    let a = call(
-        "POST",
-        &server.url("/shapes?name=x.obj"),
-        Some((&good, "model/obj")),
-        &[],
-    );
-    assert_eq!((a.status, a.error_code().as_str()), (401, "missing_key"));
-    assert_eq!(a.header("www-authenticate"), Some("Bearer"));
-    let a = call(
-        "POST",
-        &server.url("/shapes?name=x.obj"),
-        Some((&good, "model/obj")),
-        &[("Authorization", "Bearer wrong")],
-    );
-    assert_eq!((a.status, a.error_code().as_str()), (403, "invalid_key"));
-    let a = call(
-        "POST",
-        &server.url("/shapes?name=x.obj"),
-        Some((&good, "model/obj")),
-        &reader,
-    );
-    assert_eq!((a.status, a.error_code().as_str()), (403, "invalid_key"));
-    let a = call(
-        "DELETE",
-        &server.url(&format!("/shapes/{good_id}")),
-        None,
-        &reader,
-    );
-    assert_eq!(a.status, 403);
-    let a = call("GET", &server.url("/shapes"), None, &[]);
-    assert_eq!((a.status, a.error_code().as_str()), (401, "missing_key"));
-    let a = call(
-        "GET",
-        &server.url("/shapes"),
-        None,
-        &[("Authorization", "Bearer nope")],
-    );
-    assert_eq!(a.status, 403);
-    assert_eq!(
-        call("GET", &server.url("/shapes"), None, &admin).status,
-        200,
-        "the admin key reads too"
-    );
-    // Searches by bags without a vocabulary.
-    let a = call(
-        "POST",
-        &server.url("/search?name=q.obj"),
-        Some((&good, "model/obj")),
-        &reader,
-    );
-    assert_eq!((a.status, a.error_code().as_str()), (409, "no_vocabulary"));
-
     // Afterwards: healthy, and exactly the one good shape is stored.
     let h = get(&server.url("/health"));
     assert_eq!(h.status, 200);

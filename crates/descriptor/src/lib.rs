@@ -1,3 +1,7 @@
+#![doc = include_str!("../README.md")]
+//!
+//! ---
+//!
 //! # heatseek-descriptor
 //!
 //! The mathematics of "Shape Google" (Ovsjanikov, Bronstein, Bronstein,

@@ -106,7 +106,7 @@ impl HksParams {
     /// √(4t) ≈ 45 instead of 64 on a shape of area A0 = 2e4, whose side is
     /// about 141), which on the benchmark it was chosen on lowered FPR at
     /// FNR = 1% from 6.4% to 4.1% and FPR at 0.1% from 13.7% to 7.2%, EER
-    /// within the vocabulary seeds' spread (README, retrieval quality,
+    /// within the vocabulary seeds' spread (docs/studies/2026-12-17-retrieval-round2.md,
     /// third pass). Shapes with a fifth cut off are matched a little worse
     /// than at 1024, on all three benchmarks of that study.
     pub fn log_default() -> Self {
@@ -201,7 +201,7 @@ pub fn heat_kernel_signature(spectrum: &Spectrum, params: &HksParams) -> PointSe
 /// log keeps it, and makes the k-means distances relative (a factor on
 /// K_t is a shift), which suits values that span decades. On the study's
 /// first half this alone took the SS-BoF "All" EER from 15% to 13% with
-/// hard quantization (README, retrieval quality).
+/// hard quantization (docs/studies/2026-12-13-retrieval-study.md).
 ///
 /// Output: #V by `scales`; rows of invalid (Dirichlet) vertices are 0.
 pub fn log_heat_kernel_signature(spectrum: &Spectrum, params: &HksParams) -> PointSet {

@@ -1,3 +1,7 @@
+#![doc = include_str!("../README.md")]
+//!
+//! ---
+//!
 //! # heatseek-eval
 //!
 //! The measures of the paper's Section 4 and of the SHREC benchmarks, on a

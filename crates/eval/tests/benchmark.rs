@@ -356,24 +356,50 @@ fn scale_multiplies_area_by_factor_squared() {
 }
 
 #[test]
-fn transformations_never_panic_on_degenerate_input() {
+fn transformations_of_degenerate_input_are_valid_meshes_or_the_input_unchanged() {
     let tiny = Mesh {
         vertices: vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
         faces: vec![[0, 1, 2]],
     };
+    // faces that do not index the vertices, and a non-finite coordinate:
+    // documented to come back unchanged
     let broken = Mesh {
         vertices: vec![[0.0, 0.0, 0.0]],
         faces: vec![[0, 1, 2]],
     };
+    let nan = Mesh {
+        vertices: vec![[0.0, 0.0, 0.0], [f64::NAN, 0.0, 0.0], [0.0, 1.0, 0.0]],
+        faces: vec![[0, 1, 2]],
+    };
     let empty = Mesh::default();
-    for mesh in [&tiny, &broken, &empty] {
-        for t in Transformation::ALL {
-            for s in [0, 1, 5, 9] {
-                let _ = t.apply(mesh, s, 3);
+    let valid = |m: &Mesh| {
+        m.faces
+            .iter()
+            .all(|f| f.iter().all(|&i| (i as usize) < m.vertices.len()))
+            && m.vertices.iter().all(|p| p.iter().all(|c| c.is_finite()))
+    };
+    for t in Transformation::ALL {
+        for s in [0, 1, 5, 9] {
+            for invalid in [&broken, &nan] {
+                // (NaN is not equal to itself: compared by their bits)
+                let bits = |m: &Mesh| format!("{m:?}");
+                assert_eq!(
+                    bits(&t.apply(invalid, s, 3)),
+                    bits(invalid),
+                    "{} {s}",
+                    t.name()
+                );
             }
+            assert_eq!(t.apply(&empty, s, 3), empty, "{} {s}", t.name());
+            let out = t.apply(&tiny, s, 3);
+            assert!(valid(&out), "{} {s}: {out:?}", t.name());
+            assert!(
+                out.faces.len() <= 3 * tiny.faces.len() + 8,
+                "{} {s}",
+                t.name()
+            );
         }
     }
-    assert_eq!(Transformation::Topology.apply(&broken, 3, 1), broken);
     for t in Transformation::ALL {
         assert_eq!(Transformation::parse(t.name()), Some(t));
     }

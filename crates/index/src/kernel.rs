@@ -14,7 +14,8 @@
 //! distance the index returns and ranks by comes from this one kernel, so the
 //! ranking is deterministic whatever the thread count.
 
-use crate::Metric;
+use crate::error::IndexError;
+use crate::metric::Metric;
 
 /// Lanes per chunk of the f32 kernels (four AVX2 registers).
 const LANES: usize = 32;
@@ -331,6 +332,20 @@ pub(crate) fn distance(metric: Metric, a: &[f32], b: &[f32]) -> f32 {
     let mut out = [0f32];
     block_f32(metric, a, b, &mut out);
     out[0]
+}
+
+impl Metric {
+    /// The distance between a, b  #D each exactly as the index computes it
+    /// (same kernel, same rounding). Errors if the lengths differ.
+    pub fn distance(self, a: &[f32], b: &[f32]) -> Result<f32, IndexError> {
+        if a.len() != b.len() {
+            return Err(IndexError::DimensionMismatch {
+                expected: a.len(),
+                got: b.len(),
+            });
+        }
+        Ok(distance(self, a, b))
+    }
 }
 
 #[cfg(test)]

@@ -1,3 +1,7 @@
+#![doc = include_str!("../README.md")]
+//!
+//! ---
+//!
 //! # heatseek-index
 //!
 //! An in-memory exact top-k index over fixed-length f32 vectors, one
@@ -24,57 +28,13 @@
 //! The index depends on no other heatseek crate and does no I/O.
 
 mod codes;
+mod error;
 mod index;
 mod kernel;
+mod metric;
 mod neighbourhood;
 mod topk;
 
+pub use error::IndexError;
 pub use index::{Filter, Hit, Index, Parallel, SearchParams, SearchStats};
-
-/// The distance an [`Index`] ranks by.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum Metric {
-    /// Σ_d |a_d − b_d| (BoF, SS-BoF).
-    L1,
-    /// Euclidean distance √(Σ_d (a_d − b_d)²) (Shape DNA).
-    L2,
-}
-
-impl Metric {
-    /// The distance between a, b  #D each exactly as the index computes it
-    /// (same kernel, same rounding). Errors if the lengths differ.
-    pub fn distance(self, a: &[f32], b: &[f32]) -> Result<f32, IndexError> {
-        if a.len() != b.len() {
-            return Err(IndexError::DimensionMismatch {
-                expected: a.len(),
-                got: b.len(),
-            });
-        }
-        Ok(kernel::distance(self, a, b))
-    }
-}
-
-/// Why an index operation was refused.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-pub enum IndexError {
-    #[error("an index needs a vector dimension of at least 1")]
-    ZeroDimension,
-    #[error("vector dimension {dim} exceeds the supported maximum {max}")]
-    DimensionTooLarge { dim: usize, max: usize },
-    #[error("vector has {got} entries, the index holds vectors of {expected}")]
-    DimensionMismatch { expected: usize, got: usize },
-    #[error("vector entry {position} is not a finite number")]
-    NonFinite { position: usize },
-}
-
-impl IndexError {
-    /// A stable machine-readable code for the error.
-    pub fn code(&self) -> &'static str {
-        match self {
-            IndexError::ZeroDimension => "index.zero_dimension",
-            IndexError::DimensionTooLarge { .. } => "index.dimension_too_large",
-            IndexError::DimensionMismatch { .. } => "index.dimension_mismatch",
-            IndexError::NonFinite { .. } => "index.non_finite",
-        }
-    }
-}
+pub use metric::Metric;

@@ -19,6 +19,8 @@ pub struct MemoryBudget {
     total: u64,
     used: Mutex<u64>,
     freed: Condvar,
+    /// Jobs waiting for memory now.
+    waiting: std::sync::atomic::AtomicUsize,
 }
 
 /// Memory held by one running job; given back when dropped.
@@ -35,6 +37,7 @@ impl MemoryBudget {
             total: total.max(1),
             used: Mutex::new(0),
             freed: Condvar::new(),
+            waiting: std::sync::atomic::AtomicUsize::new(0),
         })
     }
 
@@ -48,6 +51,11 @@ impl MemoryBudget {
         *self.used.lock().unwrap_or_else(|e| e.into_inner())
     }
 
+    /// Jobs waiting for memory now.
+    pub fn waiting(&self) -> usize {
+        self.waiting.load(std::sync::atomic::Ordering::SeqCst)
+    }
+
     /// Reserves `bytes` (clamped to the budget: a job larger than the
     /// budget waits until nothing else runs), waiting at most `wait`;
     /// `None` when it could not be had in time.
@@ -55,12 +63,24 @@ impl MemoryBudget {
         let want = bytes.min(self.total);
         let deadline = Instant::now().checked_add(wait);
         let mut used = self.used.lock().unwrap_or_else(|e| e.into_inner());
+        let counted = *used + want > self.total;
+        if counted {
+            self.waiting
+                .fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+        }
+        let uncount = || {
+            if counted {
+                self.waiting
+                    .fetch_sub(1, std::sync::atomic::Ordering::SeqCst);
+            }
+        };
         while *used + want > self.total {
             let left = match deadline {
                 Some(d) => d.saturating_duration_since(Instant::now()),
                 None => Duration::from_secs(3600),
             };
             if left.is_zero() {
+                uncount();
                 return None;
             }
             used = self
@@ -69,6 +89,7 @@ impl MemoryBudget {
                 .unwrap_or_else(|e| e.into_inner())
                 .0;
         }
+        uncount();
         *used += want;
         Some(Reservation {
             budget: self.clone(),
@@ -161,6 +182,84 @@ pub fn job_estimate_of(
     by_bytes.max(declared)
 }
 
+/// Admits one upload for ingest: parses, repairs and digests it (the first
+/// stage of its task, [`crate::load_model`]) and checks that its working
+/// mesh is large enough for a spectrum ([`crate::check_model`]), so that an
+/// unusable model is refused with the loader's reason before it is
+/// acknowledged. The server calls it for every upload; the loaded model can
+/// travel to this process's worker ([`AdmittedModels`]) instead of being
+/// parsed again.
+pub fn admit(
+    input: &heatseek_mesh::Input<'_>,
+    mesh: &heatseek_mesh::LoadOptions,
+    params: &crate::PipelineParams,
+) -> Result<crate::Loaded, crate::PipelineError> {
+    let model = crate::load_model(input, mesh)?;
+    crate::check_model(&model.loaded, params)?;
+    Ok(model)
+}
+
+/// The key of an admitted model: its upload's content hash, and what the
+/// parse depends on beside the bytes (the format asked for, and the name
+/// the loader reads the extension from: the file name, else the shape's).
+pub fn admitted_key(
+    hash: &str,
+    format: Option<&str>,
+    file_name: Option<&str>,
+    name: &str,
+) -> String {
+    format!(
+        "{hash}\n{}\n{}",
+        format.unwrap_or(""),
+        file_name.unwrap_or(name)
+    )
+}
+
+/// Models admitted by this process and waiting for its worker, by
+/// [`admitted_key`]: a task whose model is here skips parsing and repair. At
+/// most [`AdmittedModels::MAX`] models and [`AdmittedModels::MAX_BYTES`]
+/// of meshes are kept, the oldest dropped first (its task parses again);
+/// a task taken by another process leaves its model here until then.
+#[derive(Default)]
+pub struct AdmittedModels {
+    models: std::sync::Mutex<std::collections::VecDeque<(String, crate::Loaded, u64)>>,
+}
+
+impl AdmittedModels {
+    pub const MAX: usize = 32;
+    pub const MAX_BYTES: u64 = 256 << 20;
+
+    /// Keeps `model` (admitted from the upload of [`admitted_key`] `key`).
+    pub fn put(&self, key: String, model: crate::Loaded) {
+        let m = &model.loaded.mesh;
+        let bytes = 24 * m.vertices.len() as u64 + 12 * m.faces.len() as u64;
+        if bytes > Self::MAX_BYTES {
+            return;
+        }
+        let mut q = self.models.lock().unwrap_or_else(|e| e.into_inner());
+        q.push_back((key, model, bytes));
+        while q.len() > Self::MAX || q.iter().map(|e| e.2).sum::<u64>() > Self::MAX_BYTES {
+            q.pop_front();
+        }
+    }
+
+    /// The model admitted as `key`, if still kept.
+    pub fn take(&self, key: &str) -> Option<crate::Loaded> {
+        let mut q = self.models.lock().unwrap_or_else(|e| e.into_inner());
+        let i = q.iter().position(|e| e.0 == key)?;
+        q.remove(i).map(|e| e.1)
+    }
+
+    /// Models kept now.
+    pub fn len(&self) -> usize {
+        self.models.lock().unwrap_or_else(|e| e.into_inner()).len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -218,9 +317,16 @@ mod tests {
         let b = MemoryBudget::new(10);
         let r = b.acquire(10, Duration::ZERO).unwrap();
         let b2 = b.clone();
-        let t = std::thread::spawn(move || b2.acquire(5, Duration::from_secs(10)).is_some());
-        std::thread::sleep(Duration::from_millis(50));
+        let t =
+            std::thread::spawn(move || b2.acquire(5, Duration::from_secs(60)).map(|r| r.bytes()));
+        // The second job is waiting (not yet given memory) before the first
+        // frees its share.
+        while b.waiting() == 0 {
+            std::thread::yield_now();
+        }
+        assert_eq!(b.in_use(), 10);
         drop(r);
-        assert!(t.join().unwrap());
+        assert_eq!(t.join().unwrap(), Some(5));
+        assert_eq!((b.in_use(), b.waiting()), (0, 0));
     }
 }

@@ -1,3 +1,7 @@
+#![doc = include_str!("../README.md")]
+//!
+//! ---
+//!
 //! # heatseek-ingest
 //!
 //! The engine between the numeric crates and the HTTP layer:
@@ -15,11 +19,11 @@ pub mod library;
 pub mod pipeline;
 pub mod ranking;
 pub mod settings;
-pub mod thumbnail;
 pub mod worker;
 
 pub use admission::{
-    estimate_job_bytes, job_estimate, job_estimate_of, spectral_bytes, MemoryBudget, Reservation,
+    admit, admitted_key, estimate_job_bytes, job_estimate, job_estimate_of, spectral_bytes,
+    AdmittedModels, MemoryBudget, Reservation,
 };
 pub use library::{
     Committed, FeedStatus, Library, LibraryError, LibraryStats, Match, Method, QueryVectors,
@@ -32,7 +36,7 @@ pub use pipeline::{
 };
 pub use ranking::{BagNormalization, RankingParams};
 pub use settings::{SettingsCheck, PIPELINE_REVISION};
-pub use worker::{Listener, Worker, WorkerConfig};
+pub use worker::{retrain_as_task, LeaseRenewer, Listener, Retrained, Worker, WorkerConfig};
 
 /// Why the pipeline could not make a record of a model.
 #[derive(Debug, thiserror::Error)]

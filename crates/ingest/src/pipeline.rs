@@ -71,7 +71,7 @@ impl Default for PipelineParams {
             area: 2e4,
             signature: SignatureParams::default(),
             // The paper's is 1024; 256 ranked best on the study's first half
-            // (README, retrieval quality).
+            // (docs/studies/2026-12-13-retrieval-study.md).
             ssbof_time: 256.0,
             shape_dna: 100,
             summary: SummaryParams::default(),
@@ -265,10 +265,10 @@ pub fn process_loaded(model: Loaded, params: &PipelineParams) -> Result<Processe
     stage(&mut stages, "signature", t);
     let t = Instant::now();
     let thumbnail = (params.thumbnail_size > 0).then(|| {
-        crate::thumbnail::render_thumbnail(
+        heatseek_render::render_thumbnail(
             &loaded.mesh.vertices,
             &loaded.mesh.faces,
-            &crate::thumbnail::ThumbnailOptions {
+            &heatseek_render::ThumbnailOptions {
                 size: params.thumbnail_size,
                 ..Default::default()
             },

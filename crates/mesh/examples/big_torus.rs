@@ -1,4 +1,4 @@
-//! Writes the large models of the README's large-model figures: a torus of
+//! Writes the large models of the large-model figures (docs/studies/2026-12-17-large-models.md): a torus of
 //! about N vertices (nu = nv = ⌊√N⌋, R = 1, r = 0.3), as binary little-endian
 //! float PLY or ASCII OFF by the file's extension:
 //! `cargo run --release -p heatseek-mesh --example big_torus -- N OUT.ply`

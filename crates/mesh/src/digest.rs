@@ -21,7 +21,7 @@
 //! moved by 1e-4 of the size changes the moments by far less than that), so
 //! a match is a candidate; [`same_content`] decides, vertex by vertex.
 
-use crate::mesh::{cross, norm, sub};
+use crate::vector::{cross, norm, sub};
 use crate::Mesh;
 
 /// The content fingerprint of a clean mesh ([`MeshDigest::of`]).

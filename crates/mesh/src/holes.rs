@@ -12,8 +12,8 @@
 // `!(x > 0.0)` is also true for NaN, which these guards must catch.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
-use crate::mesh::{norm, sub, triangle_area};
 use crate::topology::{connected_components, edge_faces};
+use crate::vector::{norm, sub, triangle_area};
 use crate::Mesh;
 
 /// Caps every boundary loop of `mesh` whose length is at most `fraction`

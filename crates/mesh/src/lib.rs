@@ -1,3 +1,7 @@
+#![doc = include_str!("../README.md")]
+//!
+//! ---
+//!
 //! # heatseek-mesh
 //!
 //! Turns whatever a user uploads (OBJ, glTF/GLB, OFF, PLY, STL) into one clean,
@@ -30,6 +34,7 @@ mod digest;
 mod error;
 mod format;
 pub mod formats;
+pub mod frame;
 pub mod holes;
 mod load;
 mod mesh;
@@ -40,6 +45,8 @@ pub mod shapes;
 #[doc(hidden)]
 pub mod testdata;
 pub mod topology;
+pub mod union_find;
+pub mod vector;
 pub mod write;
 
 pub use digest::{same_content, MeshDigest};

@@ -82,38 +82,4 @@ impl Mesh {
     }
 }
 
-/// Area of the triangle with corners `a`, `b`, `c` (half the cross product norm).
-pub(crate) fn triangle_area(a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> f64 {
-    let u = sub(b, a);
-    let v = sub(c, a);
-    0.5 * norm(cross(u, v))
-}
-
-pub(crate) fn bounding_box(vertices: &[[f64; 3]]) -> Option<([f64; 3], [f64; 3])> {
-    let first = *vertices.first()?;
-    let mut lo = first;
-    let mut hi = first;
-    for v in vertices {
-        for k in 0..3 {
-            lo[k] = lo[k].min(v[k]);
-            hi[k] = hi[k].max(v[k]);
-        }
-    }
-    Some((lo, hi))
-}
-
-pub(crate) fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
-pub(crate) fn cross(u: [f64; 3], v: [f64; 3]) -> [f64; 3] {
-    [
-        u[1] * v[2] - u[2] * v[1],
-        u[2] * v[0] - u[0] * v[2],
-        u[0] * v[1] - u[1] * v[0],
-    ]
-}
-
-pub(crate) fn norm(u: [f64; 3]) -> f64 {
-    (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt()
-}
+use crate::vector::{bounding_box, cross, triangle_area};

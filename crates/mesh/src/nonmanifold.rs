@@ -13,16 +13,8 @@
 //! faces stay connected only across manifold edges.
 
 use crate::topology::{edge_faces, EdgeUse};
+use crate::union_find::UnionFind;
 use crate::Mesh;
-
-fn find(parent: &mut [u32], mut x: u32) -> u32 {
-    while parent[x as usize] != x {
-        let p = parent[parent[x as usize] as usize];
-        parent[x as usize] = p;
-        x = p;
-    }
-    x
-}
 
 /// Splits `mesh` so that every vertex is a single fan of faces connected
 /// across manifold edges (after libigl's `split_nonmanifold`): the corners
@@ -40,21 +32,16 @@ fn find(parent: &mut [u32], mut x: u32) -> u32 {
 /// Cost: one [`edge_faces`] and a union–find over the 3·#F corners.
 pub fn split_nonmanifold(mut mesh: Mesh) -> (Mesh, Vec<u32>) {
     let nf = mesh.faces.len();
-    let mut parent: Vec<u32> = (0..3 * nf as u32).collect();
+    // the smaller corner is a group's root, so a group's root is its first
+    // corner
+    let mut corners = UnionFind::new(3 * nf);
     for e in edge_faces(&mesh.faces).iter() {
         if let EdgeUse::Manifold { a, b, .. } = e {
             let (fa, fb) = (mesh.faces[a as usize], mesh.faces[b as usize]);
             // the two faces share exactly this edge's two vertices
             for (i, v) in fa.iter().enumerate() {
                 if let Some(j) = fb.iter().position(|w| w == v) {
-                    let (x, y) = (
-                        find(&mut parent, 3 * a + i as u32),
-                        find(&mut parent, 3 * b + j as u32),
-                    );
-                    // the smaller corner is the root, so a group's root is
-                    // its first corner
-                    let (lo, hi) = (x.min(y), x.max(y));
-                    parent[hi as usize] = lo;
+                    corners.union(3 * a + i as u32, 3 * b + j as u32);
                 }
             }
         }
@@ -68,7 +55,7 @@ pub fn split_nonmanifold(mut mesh: Mesh) -> (Mesh, Vec<u32>) {
     // in place: a corner of a vertex's first group keeps its index, so a
     // mesh with nothing to split is written over with itself
     for c in 0..3 * nf {
-        let r = find(&mut parent, c as u32) as usize;
+        let r = corners.find(c as u32) as usize;
         let v = mesh.faces[c / 3][c % 3];
         if vertex_of_root[r] == NONE {
             vertex_of_root[r] = if first_root[v as usize] == NONE {

@@ -13,8 +13,8 @@ use std::collections::HashMap;
 // collisions.
 type FastMap<K, V> = HashMap<K, V, foldhash::fast::RandomState>;
 
-use crate::mesh::{bounding_box, norm, sub, triangle_area};
 use crate::topology::{edge_faces, EdgeCounts, EdgeFaces, EdgeUse};
+use crate::vector::{bounding_box, norm, sub, triangle_area};
 use crate::{Mesh, MeshError, RawMesh};
 
 /// What the repair pass did; travels with every stored shape.

@@ -93,10 +93,7 @@ impl EdgeFaces {
     /// higher) vertex pair.
     pub fn iter(&self) -> EdgeIter<'_> {
         EdgeIter {
-            start: &self.start,
-            half: &self.half,
-            v: 0,
-            pos: 0,
+            edges: self.edges(),
         }
     }
 
@@ -141,21 +138,55 @@ impl EdgeFaces {
     }
 }
 
-/// Iterator of [`EdgeFaces::iter`].
+impl EdgeFaces {
+    /// Every undirected edge with its vertices and the faces that use it,
+    /// in order of the sorted (lower, higher) vertex pair.
+    pub fn edges(&self) -> Edges<'_> {
+        Edges {
+            start: &self.start,
+            half: &self.half,
+            v: 0,
+            pos: 0,
+        }
+    }
+}
+
+/// One undirected edge of [`EdgeFaces::edges`].
+#[derive(Debug, Clone, Copy)]
+pub struct Edge<'a> {
+    /// Its lower and higher vertex.
+    pub lo: u32,
+    pub hi: u32,
+    /// higher vertex << 32 | face << 1 | forward, in face order
+    uses: &'a [u64],
+}
+
+impl<'a> Edge<'a> {
+    /// (face, forward) of each face using the edge, in face order; forward:
+    /// the face runs it from the lower vertex to the higher.
+    pub fn faces(&self) -> impl Iterator<Item = (u32, bool)> + 'a {
+        self.uses.iter().map(|&x| ((x as u32) >> 1, x & 1 == 1))
+    }
+
+    /// How many faces use it.
+    pub fn count(&self) -> usize {
+        self.uses.len()
+    }
+}
+
+/// Iterator of [`EdgeFaces::edges`].
 #[derive(Debug, Clone)]
-pub struct EdgeIter<'a> {
+pub struct Edges<'a> {
     start: &'a [u32],
     half: &'a [u64],
-    /// lower vertex of the bucket that holds `pos`
     v: usize,
-    /// first half-edge not yet read
     pos: usize,
 }
 
-impl Iterator for EdgeIter<'_> {
-    type Item = EdgeUse;
+impl<'a> Iterator for Edges<'a> {
+    type Item = Edge<'a>;
 
-    fn next(&mut self) -> Option<EdgeUse> {
+    fn next(&mut self) -> Option<Edge<'a>> {
         let s = self.pos;
         if s >= self.half.len() {
             return None;
@@ -170,11 +201,31 @@ impl Iterator for EdgeIter<'_> {
             e += 1;
         }
         self.pos = e;
-        let face = |x: u64| ((x as u32) >> 1, x & 1 == 1);
-        Some(match e - s {
+        Some(Edge {
+            lo: self.v as u32,
+            hi: hi as u32,
+            uses: &self.half[s..e],
+        })
+    }
+}
+
+/// Iterator of [`EdgeFaces::iter`].
+#[derive(Debug, Clone)]
+pub struct EdgeIter<'a> {
+    edges: Edges<'a>,
+}
+
+impl Iterator for EdgeIter<'_> {
+    type Item = EdgeUse;
+
+    fn next(&mut self) -> Option<EdgeUse> {
+        let e = self.edges.next()?;
+        Some(match e.count() {
             1 => EdgeUse::Boundary,
             2 => {
-                let ((a, a_forward), (b, b_forward)) = (face(self.half[s]), face(self.half[s + 1]));
+                let mut faces = e.faces();
+                let ((a, a_forward), (b, b_forward)) =
+                    (faces.next().expect("two"), faces.next().expect("two"));
                 EdgeUse::Manifold {
                     a,
                     a_forward,
@@ -240,33 +291,12 @@ pub(crate) fn sort_by_leading_vertex<T: Ord + Copy>(
 /// `0..count`, numbered in order of first appearance. Inputs: `n` vertices,
 /// `faces` #F by 3.
 pub fn connected_components(n: usize, faces: &[[u32; 3]]) -> (Vec<u32>, usize) {
-    let mut parent: Vec<u32> = (0..n as u32).collect();
-    fn find(parent: &mut [u32], mut x: u32) -> u32 {
-        while parent[x as usize] != x {
-            parent[x as usize] = parent[parent[x as usize] as usize];
-            x = parent[x as usize];
-        }
-        x
-    }
+    let mut sets = crate::union_find::UnionFind::new(n);
     for f in faces {
-        for k in 1..3 {
-            let (a, b) = (find(&mut parent, f[0]), find(&mut parent, f[k]));
-            if a != b {
-                parent[a.max(b) as usize] = a.min(b);
-            }
-        }
+        sets.union(f[0], f[1]);
+        sets.union(f[0], f[2]);
     }
-    let mut label = vec![u32::MAX; n];
-    let mut count = 0u32;
-    for v in 0..n as u32 {
-        let r = find(&mut parent, v) as usize;
-        if label[r] == u32::MAX {
-            label[r] = count;
-            count += 1;
-        }
-        label[v as usize] = label[r];
-    }
-    (label, count as usize)
+    sets.labels()
 }
 
 /// What a user needs to know about a mesh.
@@ -300,7 +330,7 @@ impl MeshStats {
     ) -> MeshStats {
         let (_, components) = connected_components(mesh.vertices.len(), &mesh.faces);
         let (bbox_min, bbox_max) = mesh.bounding_box().unwrap_or(([0.0; 3], [0.0; 3]));
-        let d = crate::mesh::sub(bbox_max, bbox_min);
+        let d = crate::vector::sub(bbox_max, bbox_min);
         MeshStats {
             vertices: mesh.vertices.len(),
             faces: mesh.faces.len(),
@@ -310,7 +340,7 @@ impl MeshStats {
             area: mesh.total_area(),
             bbox_min,
             bbox_max,
-            diagonal: crate::mesh::norm(d),
+            diagonal: crate::vector::norm(d),
         }
     }
 }

@@ -1,3 +1,7 @@
+#![doc = include_str!("../README.md")]
+//!
+//! ---
+//!
 //! # heatseek-server
 //!
 //! The HTTP query service over the library and the ingest worker (axum).
@@ -29,7 +33,9 @@
 
 mod config;
 mod error;
+mod extract;
 mod metrics;
+mod openapi;
 mod routes;
 mod state;
 mod upload;
@@ -55,71 +61,9 @@ use tower_http::trace::TraceLayer;
 pub use config::ServerConfig;
 pub use error::ApiError;
 pub use metrics::Metrics;
+pub use openapi::ApiDoc;
 pub use state::AppState;
 pub use views::query_summary;
-
-#[derive(utoipa::OpenApi)]
-#[openapi(
-    info(
-        title = "heatseek",
-        description = "Search engine for 3D shapes (Shape Google: heat kernel signatures, bags of geometric words)."
-    ),
-    paths(
-        routes::upload,
-        routes::list_shapes,
-        routes::get_shape,
-        routes::get_model,
-        routes::delete_shape,
-        routes::similar,
-        routes::search,
-        routes::get_task,
-        routes::list_tasks,
-        routes::retrain,
-        routes::vocabulary,
-        routes::health,
-        routes::metrics,
-        routes::openapi,
-        web::thumbnail,
-        web::shape_mesh,
-        web::posted_mesh,
-    ),
-    components(schemas(
-        views::ErrorBody,
-        views::ErrorDetail,
-        views::TaskView,
-        views::StageView,
-        views::Accepted,
-        views::AcceptedMany,
-        views::ShapeView,
-        views::ShapePage,
-        views::TaskPage,
-        views::MatchView,
-        views::SearchView,
-        views::VocabularyInfo,
-        views::VocabularyView,
-        views::Health,
-        views::StoreHealth,
-        views::FeedHealth,
-        views::StuckView,
-        views::Deleted,
-        routes::RetrainBody,
-    )),
-    modifiers(&BearerAuth)
-)]
-pub struct ApiDoc;
-
-struct BearerAuth;
-
-impl utoipa::Modify for BearerAuth {
-    fn modify(&self, doc: &mut utoipa::openapi::OpenApi) {
-        use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityScheme};
-        let components = doc.components.get_or_insert_with(Default::default);
-        components.add_security_scheme(
-            "bearer",
-            SecurityScheme::Http(HttpBuilder::new().scheme(HttpAuthScheme::Bearer).build()),
-        );
-    }
-}
 
 /// The application: routes, auth, metrics, request ids, tracing, limits.
 pub fn app(state: Arc<AppState>) -> Router {
@@ -139,7 +83,7 @@ pub fn app(state: Arc<AppState>) -> Router {
         .route("/vocabulary/retrain", post(routes::retrain))
         .route("/health", get(routes::health))
         .route("/metrics", get(routes::metrics))
-        .route("/openapi.json", get(routes::openapi))
+        .route("/openapi.json", get(openapi::openapi))
         .route("/shapes/{id}/thumbnail.png", get(web::thumbnail))
         .route("/shapes/{id}/mesh", get(web::shape_mesh))
         .route("/mesh", post(web::posted_mesh))

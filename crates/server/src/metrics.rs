@@ -74,6 +74,17 @@ pub struct Metrics {
     pub feed_resyncs: Gauge,
 }
 
+/// A metric made and registered under `name` with `help`.
+fn register<M: Default + Clone + prometheus_client::registry::Metric>(
+    registry: &mut Registry,
+    name: &str,
+    help: &str,
+) -> M {
+    let m = M::default();
+    registry.register(name, help, m.clone());
+    m
+}
+
 impl Metrics {
     pub fn new() -> Metrics {
         let mut registry = Registry::with_prefix("heatseek");
@@ -85,10 +96,16 @@ impl Metrics {
             stage_histogram,
         );
         let tasks = Family::<TaskLabels, Counter>::default();
-        let queue_depth = Gauge::default();
-        let processing = Gauge::default();
-        let shapes = Gauge::default();
-        let index_bytes = Gauge::default();
+        let queue_depth: Gauge =
+            register(&mut registry, "queue_depth", "Tasks waiting for the worker");
+        let processing: Gauge =
+            register(&mut registry, "tasks_processing", "Tasks being processed");
+        let shapes: Gauge = register(&mut registry, "shapes", "Shapes in the library");
+        let index_bytes: Gauge = register(
+            &mut registry,
+            "index_bytes",
+            "Memory held by the in-memory indexes",
+        );
         let uploads_bytes = Counter::default();
         registry.register("http_requests", "HTTP requests answered", requests.clone());
         registry.register(
@@ -103,97 +120,65 @@ impl Metrics {
         );
         registry.register("tasks_finished", "Tasks finished", tasks.clone());
         registry.register(
-            "queue_depth",
-            "Tasks waiting for the worker",
-            queue_depth.clone(),
-        );
-        registry.register(
-            "tasks_processing",
-            "Tasks being processed",
-            processing.clone(),
-        );
-        registry.register("shapes", "Shapes in the library", shapes.clone());
-        registry.register(
-            "index_bytes",
-            "Memory held by the in-memory indexes",
-            index_bytes.clone(),
-        );
-        registry.register(
             "upload_bytes",
             "Bytes of accepted uploads",
             uploads_bytes.clone(),
         );
-        let eigen_retries = Gauge::default();
-        let eigen_unverified = Gauge::default();
-        let eigen_intrinsic_fallbacks = Gauge::default();
-        let memory_budget = Gauge::default();
-        let memory_reserved = Gauge::default();
-        registry.register(
+        let eigen_retries: Gauge = register(
+            &mut registry,
             "eigen_retries",
             "Eigen solves retried after an unverified result (since start)",
-            eigen_retries.clone(),
         );
-        registry.register(
+        let eigen_unverified: Gauge = register(
+            &mut registry,
             "eigen_unverified",
             "Eigenproblems still unverified after every retry; their task failed (since start)",
-            eigen_unverified.clone(),
         );
-        registry.register(
-            "eigen_intrinsic_fallbacks",
-            "Eigenproblems re-solved on the intrinsic Delaunay Laplacian after the cotangent one stayed unverified (since start)",
-            eigen_intrinsic_fallbacks.clone(),
-        );
-        registry.register(
+        let eigen_intrinsic_fallbacks: Gauge = register(&mut registry, "eigen_intrinsic_fallbacks", "Eigenproblems re-solved on the intrinsic Delaunay Laplacian after the cotangent one stayed unverified (since start)");
+        let memory_budget: Gauge = register(
+            &mut registry,
             "memory_budget_bytes",
             "Memory budget of model-loading jobs",
-            memory_budget.clone(),
         );
-        registry.register(
+        let memory_reserved: Gauge = register(
+            &mut registry,
             "memory_reserved_bytes",
             "Memory reserved by running model-loading jobs",
-            memory_reserved.clone(),
         );
-        let store_up = Gauge::default();
-        let store_unreachable_seconds = Gauge::<f64, AtomicU64>::default();
-        let feed_lag_changes = Gauge::default();
-        let feed_lag_seconds = Gauge::<f64, AtomicU64>::default();
-        let feed_stuck = Gauge::default();
-        let feed_apply_errors = Gauge::default();
-        let feed_resyncs = Gauge::default();
-        registry.register(
+        let store_up: Gauge = register(
+            &mut registry,
             "store_up",
             "1 while the store answers, 0 while it cannot be reached",
-            store_up.clone(),
         );
-        registry.register(
+        let store_unreachable_seconds: Gauge<f64, AtomicU64> = register(
+            &mut registry,
             "store_unreachable_seconds",
             "Seconds since the store stopped answering (0 while it answers)",
-            store_unreachable_seconds.clone(),
         );
-        registry.register(
+        let feed_lag_changes: Gauge = register(
+            &mut registry,
             "feed_lag_changes",
             "Changes of the shared store's feed this node has not applied",
-            feed_lag_changes.clone(),
         );
-        registry.register(
+        let feed_lag_seconds: Gauge<f64, AtomicU64> = register(
+            &mut registry,
             "feed_lag_seconds",
             "Age of the oldest change of the feed this node has not applied",
-            feed_lag_seconds.clone(),
         );
-        registry.register(
+        let feed_stuck: Gauge = register(
+            &mut registry,
             "feed_stuck",
             "1 while this node is stopped at a change of the feed it cannot apply",
-            feed_stuck.clone(),
         );
-        registry.register(
+        let feed_apply_errors: Gauge = register(
+            &mut registry,
             "feed_apply_errors",
             "Failed tries to apply a change of the feed (since start)",
-            feed_apply_errors.clone(),
         );
-        registry.register(
+        let feed_resyncs: Gauge = register(
+            &mut registry,
             "feed_resyncs",
             "Reloads of the library after falling behind the pruned feed (since start)",
-            feed_resyncs.clone(),
         );
         Metrics {
             store_up,

@@ -4,76 +4,21 @@
 use std::time::{Duration, Instant};
 
 use axum::body::Body;
-use axum::extract::{FromRequestParts, Request, State};
-use axum::http::request::Parts;
+use axum::extract::{Request, State};
 use axum::http::{header, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
-use heatseek_ingest::{check_model, process, LibraryError, Method};
+use heatseek_ingest::{admit, process, LibraryError};
 use heatseek_mesh::Input;
 use heatseek_store::{DuplicatePolicy, NewUpload, RetrainTask, TaskStatus};
-use serde::de::DeserializeOwned;
 use serde::Deserialize;
 use serde_json::json;
 
 use crate::error::ApiError;
+use crate::extract::{blocking, parse_method, Id, Q};
 use crate::state::SharedState;
 use crate::upload::{check_length, models, Model, ModelParams};
 use crate::views::*;
-
-/// Query parameters, with a JSON 400 when they do not parse.
-pub struct Q<T>(pub T);
-
-impl<T: DeserializeOwned, S: Send + Sync> FromRequestParts<S> for Q<T> {
-    type Rejection = ApiError;
-    async fn from_request_parts(parts: &mut Parts, _: &S) -> Result<Self, ApiError> {
-        let query = parts.uri.query().unwrap_or("");
-        serde_urlencoded_like(query).map(Q)
-    }
-}
-
-/// Parses a query string through axum's Query (serde_urlencoded).
-fn serde_urlencoded_like<T: DeserializeOwned>(query: &str) -> Result<T, ApiError> {
-    let uri: axum::http::Uri = format!("/?{query}")
-        .parse()
-        .map_err(|_| ApiError::bad_request("malformed_query", "malformed query string"))?;
-    axum::extract::Query::<T>::try_from_uri(&uri)
-        .map(|q| q.0)
-        .map_err(|e| ApiError::bad_request("invalid_parameter", e.body_text()))
-}
-
-/// A numeric id in the path, with a JSON 400 otherwise.
-pub struct Id(pub u64);
-
-impl<S: Send + Sync> FromRequestParts<S> for Id {
-    type Rejection = ApiError;
-    async fn from_request_parts(parts: &mut Parts, state: &S) -> Result<Self, ApiError> {
-        let axum::extract::Path(raw) =
-            axum::extract::Path::<String>::from_request_parts(parts, state)
-                .await
-                .map_err(|e| ApiError::bad_request("invalid_id", e.body_text()))?;
-        raw.parse::<u64>().map(Id).map_err(|_| {
-            ApiError::bad_request("invalid_id", format!("`{raw}` is not a numeric id"))
-        })
-    }
-}
-
-fn parse_method(m: Option<&str>) -> Result<Method, ApiError> {
-    match m {
-        None => Ok(Method::default()),
-        Some(m) => m
-            .parse()
-            .map_err(|e: String| ApiError::bad_request("unknown_method", e)),
-    }
-}
-
-async fn blocking<T: Send + 'static>(
-    f: impl FnOnce() -> Result<T, ApiError> + Send + 'static,
-) -> Result<T, ApiError> {
-    tokio::task::spawn_blocking(f)
-        .await
-        .map_err(|e| ApiError::internal(format!("background work failed: {e}")))?
-}
 
 // ---------------------------------------------------------------- uploads
 
@@ -168,30 +113,46 @@ pub async fn upload(
     let many = models.len() > 1;
     // Refuse unusable models now, with the loader's reason, rather than
     // acknowledge them and fail their task later.
-    let (mesh, params) = (s.mesh.clone(), s.library.params().clone());
+    let names: Vec<String> = models
+        .iter()
+        .enumerate()
+        .map(|(i, m)| default_name(m, i, p.name.as_deref(), many))
+        .collect();
+    let (mesh, params, worker) = (s.mesh.clone(), s.library.params().clone(), s.worker.clone());
     // checked one after the other: the largest estimate of them
     let want = s.estimate(&models);
-    let models = s
+    let (models, names) = s
         .compute(want, move || {
-            for m in &models {
+            for (m, name) in models.iter().zip(&names) {
+                // parsed as its task will parse it
                 let input = Input {
                     bytes: &m.bytes,
-                    name: m.file_name.as_deref(),
+                    name: m.file_name.as_deref().or(Some(name.as_str())),
                     format: m.format,
                     folder: None,
                 };
-                let loaded = heatseek_mesh::load(&input, &mesh)?;
-                check_model(&loaded, &params)?;
+                let model = admit(&input, &mesh, &params)?;
+                // this process's worker may run the task: the parsed model
+                // goes with it
+                if worker.runs_tasks() {
+                    let key = heatseek_ingest::admitted_key(
+                        &heatseek_store::content_hash(&m.bytes),
+                        m.format.map(|f| f.name()),
+                        m.file_name.as_deref(),
+                        name,
+                    );
+                    worker.offer_admitted(key, model);
+                }
             }
-            Ok(models)
+            Ok((models, names))
         })
         .await?;
     let uploads: Vec<NewUpload> = models
         .iter()
-        .enumerate()
-        .map(|(i, m)| NewUpload {
+        .zip(names)
+        .map(|(m, name)| NewUpload {
             bytes: m.bytes.to_vec(),
-            name: default_name(m, i, p.name.as_deref(), many),
+            name,
             file_name: m.file_name.clone(),
             format: m.format.map(|f| f.name().to_string()),
             collection: p.collection.clone(),
@@ -306,7 +267,7 @@ pub async fn get_shape(
 pub async fn get_model(State(s): State<SharedState>, Id(id): Id) -> Result<Response, ApiError> {
     let store = s.store().clone();
     blocking(move || {
-        let (bytes, r) = crate::web::stored_model(store.as_ref(), id)?;
+        let (bytes, r) = crate::upload::stored_model(store.as_ref(), id)?;
         let content_type = r
             .format
             .parse::<heatseek_mesh::Format>()
@@ -713,20 +674,6 @@ pub async fn metrics(State(s): State<SharedState>) -> Response {
             "application/openmetrics-text; version=1.0.0; charset=utf-8",
         )],
         m.encode(),
-    )
-        .into_response()
-}
-
-/// This API's OpenAPI 3 document.
-#[utoipa::path(get, path = "/openapi.json", tag = "operations",
-    responses((status = 200, description = "OpenAPI 3 document", content_type = "application/json")))]
-pub async fn openapi() -> Response {
-    use utoipa::OpenApi;
-    (
-        [(header::CONTENT_TYPE, "application/json")],
-        crate::ApiDoc::openapi()
-            .to_pretty_json()
-            .unwrap_or_else(|_| "{}".into()),
     )
         .into_response()
 }

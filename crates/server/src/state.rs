@@ -12,9 +12,9 @@ use crate::upload::Model;
 use heatseek_store::Store;
 use tokio::sync::{OwnedSemaphorePermit, Semaphore};
 
+use crate::config::ServerConfig;
 use crate::error::ApiError;
 use crate::metrics::Metrics;
-use crate::ServerConfig;
 
 pub struct AppState {
     pub library: Arc<Library>,

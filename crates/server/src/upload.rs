@@ -188,3 +188,24 @@ pub fn check_length(headers: &axum::http::HeaderMap, limit: u64) -> Result<(), A
     }
     Ok(())
 }
+
+/// The original upload of a stored shape (with its name, for the format).
+pub(crate) fn stored_model(
+    store: &dyn heatseek_store::Store,
+    id: u64,
+) -> Result<(Vec<u8>, heatseek_store::ShapeRecord), ApiError> {
+    let r = store
+        .shape(id)?
+        .ok_or_else(|| ApiError::not_found("shape_not_found", format!("shape {id} not found")))?;
+    let bytes = match r.upload_kept {
+        true => store.upload(&r.content_hash)?,
+        false => None,
+    }
+    .ok_or_else(|| {
+        ApiError::not_found(
+            "model_not_kept",
+            format!("the original file of shape {id} was not kept (store.keep_uploads)"),
+        )
+    })?;
+    Ok((bytes, r))
+}

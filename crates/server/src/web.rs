@@ -6,16 +6,16 @@ use axum::extract::{Request, State};
 use axum::http::{header, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
-use heatseek_ingest::thumbnail::{render_thumbnail, ThumbnailOptions};
 use heatseek_ingest::{process, PipelineParams};
 use heatseek_mesh::{Input, LoadOptions};
+use heatseek_render::{render_thumbnail, ThumbnailOptions};
 use serde::Deserialize;
 use serde_json::{json, Value};
 
 use crate::error::ApiError;
-use crate::routes::{Id, Q};
+use crate::extract::{Id, Q};
 use crate::state::SharedState;
-use crate::upload::{check_length, models, ModelParams};
+use crate::upload::{check_length, models, stored_model, ModelParams};
 
 const INDEX: &str = include_str!("../web/index.html");
 const APP: &str = include_str!("../web/app.js");
@@ -70,27 +70,6 @@ fn png(bytes: Vec<u8>) -> Response {
         Body::from(bytes),
     )
         .into_response()
-}
-
-/// The original upload of a stored shape (with its name, for the format).
-pub(crate) fn stored_model(
-    store: &dyn heatseek_store::Store,
-    id: u64,
-) -> Result<(Vec<u8>, heatseek_store::ShapeRecord), ApiError> {
-    let r = store
-        .shape(id)?
-        .ok_or_else(|| ApiError::not_found("shape_not_found", format!("shape {id} not found")))?;
-    let bytes = match r.upload_kept {
-        true => store.upload(&r.content_hash)?,
-        false => None,
-    }
-    .ok_or_else(|| {
-        ApiError::not_found(
-            "model_not_kept",
-            format!("the original file of shape {id} was not kept (store.keep_uploads)"),
-        )
-    })?;
-    Ok((bytes, r))
 }
 
 /// A stored shape's thumbnail, rendered (and stored) now when the shape was

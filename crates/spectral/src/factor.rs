@@ -49,6 +49,14 @@ pub struct CholeskyFactor<'a> {
     pub shift: f64,
 }
 
+/// Unknowns below which a solve runs on one thread whatever it asks for
+/// (the dense products of `lanczos` use the same bound). Measured (k = 130,
+/// quiet): at 4k two threads save nothing; from 8k to 16k they gave 0.87–1.12
+/// × the one-thread time, and 1.30 × (median of 3) on one CAD part of 10,746
+/// vertices; above 16k 0.74–1.07 × over 55 meshes of the real-file corpus
+/// and `../shared/data`.
+pub const PARALLEL_MIN_UNKNOWNS: usize = 16384;
+
 /// Converts a thread count into faer's parallelism setting.
 pub fn par_of(threads: usize) -> Par {
     if threads <= 1 {

@@ -5,6 +5,8 @@
 //! reference implementation exactly so that L agrees to rounding), or
 //! intrinsic edge lengths (after intrinsic Delaunay flips).
 
+use heatseek_mesh::vector::{cross, dot, sub};
+
 /// Geometry of one triangle. Corner `c` is opposite edge `c`.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct TriangleGeometry {
@@ -31,22 +33,6 @@ pub struct ClampCounts {
 /// longest squared edge: then the cotangents are pure rounding noise
 /// (|cot| ~ 1/eps) and would make L numerically meaningless.
 const DEGENERATE_REL: f64 = 1e-14;
-
-fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
-fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
 
 /// Limits |cot| to `cot_max` by scaling all three cotangents of the
 /// triangle by the same factor. Clamping each corner on its own would break

@@ -105,7 +105,7 @@ fn project_out(
     let threads = par.degree().max(1);
     // ct = Cᵀ = Wᵀ B
     let mut ct = Mat::<f64>::zeros(b, kd);
-    if threads == 1 || n < crate::solve::PARALLEL_MIN_UNKNOWNS {
+    if threads == 1 || n < crate::factor::PARALLEL_MIN_UNKNOWNS {
         matmul(
             ct.as_mut(),
             Accum::Replace,

@@ -1,3 +1,7 @@
+#![doc = include_str!("../README.md")]
+//!
+//! ---
+//!
 //! # heatseek-spectral
 //!
 //! The spectral core of heatseek: the cotangent Laplace–Beltrami operator of

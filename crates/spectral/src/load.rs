@@ -22,13 +22,18 @@ pub fn threads_available(requested: usize) -> usize {
             .find_map(|l| l.strip_prefix("procs_running "))
             .and_then(|v| v.trim().parse::<usize>().ok())
     });
-    match running {
-        // this thread is one of the running ones
-        Some(r) => requested
-            .min(cores.saturating_sub(r.saturating_sub(1)))
-            .max(1),
-        None => requested.min(cores).max(1),
-    }
+    threads_for(requested, cores, running)
+}
+
+/// The rule of [`threads_available`]: of `cores`, those that the `running`
+/// threads (the caller's included; unknown: none counted) leave idle, at
+/// least 1 and at most `requested`.
+pub fn threads_for(requested: usize, cores: usize, running: Option<usize>) -> usize {
+    let idle = match running {
+        Some(r) => cores.saturating_sub(r.saturating_sub(1)),
+        None => cores,
+    };
+    requested.min(idle).max(1)
 }
 
 #[cfg(test)]
@@ -36,10 +41,23 @@ mod tests {
     use super::*;
 
     #[test]
-    fn one_stays_one_and_more_is_bounded_by_the_cores() {
+    fn a_solve_takes_the_cores_other_work_leaves() {
+        // (requested, cores, running incl. the caller) → threads
+        for (req, cores, running, want) in [
+            (2, 2, Some(1), 2), // idle machine
+            (2, 2, Some(2), 1), // one busy loop beside the caller
+            (2, 2, Some(3), 1), // two busy loops: at least one thread
+            (8, 16, Some(4), 8),
+            (8, 16, Some(12), 5),
+            (4, 2, None, 2), // unknown load: the cores
+            (1, 16, Some(1), 1),
+        ] {
+            assert_eq!(
+                threads_for(req, cores, running),
+                want,
+                "{req} {cores} {running:?}"
+            );
+        }
         assert_eq!(threads_available(1), 1);
-        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-        let t = threads_available(64);
-        assert!((1..=cores).contains(&t), "{t} of {cores}");
     }
 }

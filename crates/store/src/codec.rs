@@ -65,6 +65,26 @@ pub(crate) fn encoding_key(version: u32, id: u64) -> [u8; 12] {
     k
 }
 
+/// The sled store's schema version (in `meta`), if stamped.
+pub(crate) fn read_version(db: &sled::Db) -> Result<Option<u32>, StoreError> {
+    let meta = db.open_tree("meta")?;
+    meta.get(META_SCHEMA)?
+        .map(|v| {
+            <[u8; 4]>::try_from(v.as_ref())
+                .map(u32::from_be_bytes)
+                .map_err(|_| StoreError::Corrupt("schema version".into()))
+        })
+        .transpose()
+}
+
+/// Stamps the sled store with schema `version` (flushed).
+pub(crate) fn write_version(db: &sled::Db, version: u32) -> Result<(), StoreError> {
+    db.open_tree("meta")?
+        .insert(META_SCHEMA, &version.to_be_bytes())?;
+    db.flush()?;
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,3 +1,7 @@
+#![doc = include_str!("../README.md")]
+//!
+//! ---
+//!
 //! # heatseek-store
 //!
 //! Everything heatseek persists, behind one narrow trait ([`Store`]) so that

@@ -7,6 +7,7 @@
 
 use std::path::Path;
 
+use crate::codec::{read_version, write_version};
 use crate::StoreError;
 
 #[path = "../../../migrations/0001_split_shape_records.rs"]
@@ -27,24 +28,6 @@ const MIGRATIONS: [Migration; (SCHEMA_VERSION - 1) as usize] = [
     m0002_mesh_digests::run,
     m0003_working_resolution::run,
 ];
-
-pub(crate) fn read_version(db: &sled::Db) -> Result<Option<u32>, StoreError> {
-    let meta = db.open_tree("meta")?;
-    meta.get(crate::codec::META_SCHEMA)?
-        .map(|v| {
-            <[u8; 4]>::try_from(v.as_ref())
-                .map(u32::from_be_bytes)
-                .map_err(|_| StoreError::Corrupt("schema version".into()))
-        })
-        .transpose()
-}
-
-pub(crate) fn write_version(db: &sled::Db, version: u32) -> Result<(), StoreError> {
-    db.open_tree("meta")?
-        .insert(crate::codec::META_SCHEMA, &version.to_be_bytes())?;
-    db.flush()?;
-    Ok(())
-}
 
 /// Stamps a new store, migrates an older one, refuses a newer one.
 pub(crate) fn prepare(db: &sled::Db, path: &Path) -> Result<(), StoreError> {

@@ -155,7 +155,7 @@ impl SledStore {
 
     /// The schema version on disk (after migrations: [`crate::SCHEMA_VERSION`]).
     pub fn schema_version(&self) -> Result<u32> {
-        crate::schema::read_version(&self.db).map(|v| v.unwrap_or(0))
+        crate::codec::read_version(&self.db).map(|v| v.unwrap_or(0))
     }
 
     /// Encoded sizes of one shape's record, summary and current encoding.

@@ -299,3 +299,17 @@ pub fn within(limit: Duration, what: &str, mut f: impl FnMut() -> bool) -> Durat
         std::thread::sleep(Duration::from_millis(20));
     }
 }
+
+/// Runs `cmd` to its end; asserts that it succeeded (with its stderr in the
+/// message) and returns its output.
+pub fn succeeds(cmd: &mut Command) -> std::process::Output {
+    let out = cmd.output().expect("run heatseek");
+    assert!(
+        out.status.success(),
+        "{:?} failed ({}): {}",
+        cmd.get_args().collect::<Vec<_>>(),
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}

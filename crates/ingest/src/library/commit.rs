@@ -5,8 +5,35 @@ use heatseek_store::{
     now_ms, DuplicatePolicy, IngestedShape, ShapeId, ShapeRecord, Task, TaskKind, VocabularyRecord,
 };
 
-use super::{Committed, Library, LibraryError, DUPLICATE_TOLERANCE};
+use super::types::{Committed, LibraryError, DUPLICATE_TOLERANCE};
+use super::Library;
 use crate::pipeline::Processed;
+
+/// An ingest task's commit, prepared under the library's writer lock (see
+/// [`Library::prepare_commit`]): the shape to store with the task (`None`:
+/// skipped as a duplicate), and what the commit will be.
+pub struct PreparedCommit<'a> {
+    library: &'a Library,
+    _writer: std::sync::MutexGuard<'a, ()>,
+    pub shape: Option<IngestedShape>,
+    pub outcome: Committed,
+}
+
+impl PreparedCommit<'_> {
+    /// After the store finished the task: the stored shape goes into the
+    /// indexes (unless it is there already: a commit repeated after its
+    /// answer was lost, whose first try the feed brought), and the writer
+    /// lock is released.
+    pub fn apply(self) -> Result<Committed, LibraryError> {
+        if let Some(shape) = &self.shape {
+            if !self.library.contains(shape.record.id) {
+                self.library
+                    .insert_stored(&shape.record, shape.encoding.as_ref().map(|(_, e)| e))?;
+            }
+        }
+        Ok(self.outcome)
+    }
+}
 
 impl Library {
     /// The stored shape whose mesh is the same content as `mesh` (digest
@@ -74,8 +101,8 @@ impl Library {
         Ok((None, looked))
     }
 
-    /// Stores the result of an ingest task and adds it to the indexes. The
-    /// encoding is made (exactly, from `processed`) under the vocabulary
+    /// Prepares the commit of an ingest task's result: its record and the
+    /// encoding, made (exactly, from `processed`) under the vocabulary
     /// current at commit time, so a switch during processing cannot leave
     /// the shape under an old version.
     ///
@@ -87,35 +114,20 @@ impl Library {
     /// shape it repeats, and with [`DuplicatePolicy::Skip`] it finishes
     /// without storing a shape.
     ///
-    /// In a shared store another process may switch the vocabulary between
-    /// the encoding and the commit; the store then refuses the commit, and
-    /// it is made again after following the switch.
-    pub fn commit(
+    /// The task is finished by its caller, the worker, in one store
+    /// transaction ([`heatseek_store::Store::finish_ingest`] with
+    /// [`PreparedCommit::shape`]) while the prepared commit holds the
+    /// library's writer lock; then [`PreparedCommit::apply`] adds the shape
+    /// to the indexes. In a shared store another process may switch the
+    /// vocabulary between the encoding and the finish; the store then
+    /// refuses it (`StaleVocabulary`), and the caller follows the switch
+    /// ([`Library::catch_up`]) and prepares again.
+    pub fn prepare_commit(
         &self,
         task: &mut Task,
         processed: &Processed,
         load: &LoadOptions,
-    ) -> Result<Committed, LibraryError> {
-        let mut round = 0;
-        loop {
-            match self.commit_once(task, processed, load) {
-                Err(LibraryError::Store(heatseek_store::StoreError::StaleVocabulary {
-                    ..
-                })) if round < 10 => {
-                    round += 1;
-                    self.catch_up()?;
-                }
-                r => return r,
-            }
-        }
-    }
-
-    pub(super) fn commit_once(
-        &self,
-        task: &mut Task,
-        processed: &Processed,
-        load: &LoadOptions,
-    ) -> Result<Committed, LibraryError> {
+    ) -> Result<PreparedCommit<'_>, LibraryError> {
         let TaskKind::Ingest(ingest) = &task.kind else {
             return Err(LibraryError::Training("not an ingest task".into()));
         };
@@ -158,15 +170,19 @@ impl Library {
         // The task's own shape is never its duplicate: a commit repeated
         // after its answer was lost finds its first try in the feed.
         let (found, examined) = self.duplicate_among(mesh, digest, load, &[ingest.shape])?;
-        let _w = self.lock_writer();
+        let writer = self.lock_writer();
         task.duplicate_of = match found {
             Some(id) if self.contains(id) => Some(id),
             // Deleted meanwhile, or none: only shapes not yet looked at.
             _ => self.duplicate_among(mesh, digest, load, &examined)?.0,
         };
         if let (Some(of), DuplicatePolicy::Skip) = (task.duplicate_of, ingest.on_duplicate) {
-            self.store.finish_ingest(task, None)?;
-            return Ok(Committed::Skipped { duplicate_of: of });
+            return Ok(PreparedCommit {
+                library: self,
+                _writer: writer,
+                shape: None,
+                outcome: Committed::Skipped { duplicate_of: of },
+            });
         }
         let encoding = match (self.vocabulary(), early) {
             (None, _) => None,
@@ -179,13 +195,12 @@ impl Library {
             encoding,
             thumbnail: processed.thumbnail.clone(),
         };
-        crate::fault::point("commit.before");
-        self.store.finish_ingest(task, Some(&shape))?;
-        crate::fault::point("commit.stored");
-        if !self.contains(record.id) {
-            self.insert_stored(&record, shape.encoding.as_ref().map(|(_, e)| e))?;
-        }
-        Ok(Committed::Stored(Box::new(record)))
+        Ok(PreparedCommit {
+            library: self,
+            _writer: writer,
+            shape: Some(shape),
+            outcome: Committed::Stored(Box::new(record)),
+        })
     }
 
     /// Removes a shape from the store and the indexes.

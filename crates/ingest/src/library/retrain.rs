@@ -8,8 +8,9 @@ use heatseek_descriptor::Vocabulary;
 use heatseek_index::Index;
 use heatseek_store::{now_ms, Encoding, RetrainTask, ShapeId, VocabularyRecord};
 
-use super::snapshot::{encoding_indexes, finish_indexes, signature_name};
-use super::{Library, LibraryError};
+use super::snapshot::{encoding_indexes, finish_indexes, retag, signature_name};
+use super::types::LibraryError;
+use super::Library;
 use crate::pipeline::reencode;
 use crate::PipelineError;
 
@@ -250,32 +251,4 @@ impl Library {
         self.store.retain_encodings(Some(version))?;
         Ok(record)
     }
-}
-
-/// Re-inserts the encodings whose index tag (collection) differs from the
-/// live snapshot's `tags`, and drops those of shapes no longer in it.
-pub(super) fn retag(
-    bof: &mut Index,
-    ssbof: &mut Index,
-    tags: &HashMap<ShapeId, u32>,
-) -> Result<(), LibraryError> {
-    let ids: Vec<ShapeId> = bof.ids().to_vec();
-    for id in ids {
-        match tags.get(&id) {
-            None => {
-                bof.remove(id);
-                ssbof.remove(id);
-            }
-            Some(&tag) if bof.tag(id) != Some(tag) => {
-                let (b, s) = (
-                    bof.get(id).unwrap().to_vec(),
-                    ssbof.get(id).unwrap().to_vec(),
-                );
-                bof.insert_tagged(id, tag, &b)?;
-                ssbof.insert_tagged(id, tag, &s)?;
-            }
-            Some(_) => {}
-        }
-    }
-    Ok(())
 }

@@ -7,7 +7,7 @@ use std::time::Instant;
 use heatseek_index::{Index, Metric};
 use heatseek_store::{Encoding, ShapeId, ShapeRecord, Store, VocabularyRecord};
 
-use super::{LibraryError, Method};
+use super::types::{LibraryError, Method};
 use crate::pipeline::{reencode, PipelineParams};
 use crate::ranking::{normalize_bag, BagNormalization, RankingParams};
 
@@ -268,4 +268,32 @@ pub(super) fn load(
         digests,
         cursor,
     })
+}
+
+/// Re-inserts the encodings whose index tag (collection) differs from the
+/// live snapshot's `tags`, and drops those of shapes no longer in it.
+pub(super) fn retag(
+    bof: &mut Index,
+    ssbof: &mut Index,
+    tags: &HashMap<ShapeId, u32>,
+) -> Result<(), LibraryError> {
+    let ids: Vec<ShapeId> = bof.ids().to_vec();
+    for id in ids {
+        match tags.get(&id) {
+            None => {
+                bof.remove(id);
+                ssbof.remove(id);
+            }
+            Some(&tag) if bof.tag(id) != Some(tag) => {
+                let (b, s) = (
+                    bof.get(id).unwrap().to_vec(),
+                    ssbof.get(id).unwrap().to_vec(),
+                );
+                bof.insert_tagged(id, tag, &b)?;
+                ssbof.insert_tagged(id, tag, &s)?;
+            }
+            Some(_) => {}
+        }
+    }
+    Ok(())
 }

@@ -215,39 +215,66 @@ fn a_search_during_a_switch_sees_one_vocabulary_and_a_dead_retrain_changes_nothi
     let old = library.similar(probe, Method::Ssbof, 8, None).unwrap();
     assert_eq!(old.vocabulary, Some(v1));
 
-    // Searches loop while a retrain with another vocabulary size runs.
+    // Searches loop while a retrain with another vocabulary size runs; the
+    // switch waits until searches have answered under the old version, and
+    // the searches stop once one has answered under the new one.
     let stop = Arc::new(AtomicBool::new(false));
+    let (under_old, under_new) = (
+        Arc::new(std::sync::atomic::AtomicUsize::new(0)),
+        Arc::new(std::sync::atomic::AtomicUsize::new(0)),
+    );
     let searcher = {
         let (library, stop) = (library.clone(), stop.clone());
+        let (under_old, under_new) = (under_old.clone(), under_new.clone());
         std::thread::spawn(move || {
             let mut seen = Vec::new();
             while !stop.load(Ordering::SeqCst) {
-                seen.push(library.similar(probe, Method::Ssbof, 8, None).unwrap());
+                let r = library.similar(probe, Method::Ssbof, 8, None).unwrap();
+                if r.vocabulary == Some(v1) {
+                    under_old.fetch_add(1, Ordering::SeqCst);
+                } else {
+                    under_new.fetch_add(1, Ordering::SeqCst);
+                }
+                seen.push(r);
             }
             seen
         })
     };
     let new = library
-        .retrain(&RetrainTask {
-            words: Some(20),
-            ..RetrainTask::default()
-        })
+        .retrain_with_hook(
+            &RetrainTask {
+                words: Some(20),
+                ..RetrainTask::default()
+            },
+            &mut |step| {
+                if step == "encoded" {
+                    while under_old.load(Ordering::SeqCst) == 0 {
+                        std::thread::yield_now();
+                    }
+                }
+            },
+        )
         .unwrap();
-    std::thread::sleep(Duration::from_millis(50));
+    while under_new.load(Ordering::SeqCst) == 0 {
+        std::thread::yield_now();
+    }
     stop.store(true, Ordering::SeqCst);
     let seen = searcher.join().unwrap();
     let after = library.similar(probe, Method::Ssbof, 8, None).unwrap();
     assert_eq!(after.vocabulary, Some(new.version));
     assert_ne!(old.matches, after.matches, "20 words give other distances");
-    assert!(!seen.is_empty());
+    let (mut at_old, mut at_new) = (0, 0);
     for r in &seen {
         // Every result is wholly the old version's or wholly the new one's.
         if r.vocabulary == Some(v1) {
             assert_eq!(r, &old);
+            at_old += 1;
         } else {
             assert_eq!(r, &after);
+            at_new += 1;
         }
     }
+    assert!(at_old > 0 && at_new > 0, "{at_old} old, {at_new} new");
     assert_eq!(
         library.store().current_vocabulary().unwrap(),
         Some(new.version)
@@ -628,4 +655,74 @@ fn a_library_opened_with_other_pipeline_settings_says_which() {
     // the stored shapes keep their record: the original settings match again
     let (library, _worker) = open(&path);
     assert_eq!(library.settings_check(), &SettingsCheck::Match);
+}
+
+#[test]
+fn a_model_admitted_by_this_process_travels_with_its_task_instead_of_being_parsed_again() {
+    let dir = tempfile::tempdir().unwrap();
+    let (library, worker) = open(dir.path());
+    let cube = heatseek_mesh::shapes::icosphere(1.0, 2);
+    let bytes = write::obj(&cube);
+    // What the server's admission hands over for these bytes: here, to
+    // prove that the worker used it, the model of another mesh.
+    let other = heatseek_mesh::shapes::icosphere(1.0, 3);
+    let other_bytes = write::off(&other);
+    let admitted = heatseek_ingest::admit(
+        &heatseek_mesh::Input::bytes(&other_bytes).named("other.off"),
+        &heatseek_mesh::LoadOptions::default(),
+        &params(),
+    )
+    .unwrap();
+    assert!(worker.runs_tasks());
+    worker.offer_admitted(heatseek_store::content_hash(&bytes), admitted);
+    let tasks = run(
+        &library,
+        &worker,
+        vec![upload("sphere-a", bytes.clone(), "sphere.obj")],
+    );
+    let shape = library
+        .store()
+        .shape(tasks[0].shape().unwrap())
+        .unwrap()
+        .unwrap();
+    assert_eq!(
+        shape.stats.vertices,
+        other.vertices.len(),
+        "the admitted model"
+    );
+    // Taken once: the same bytes uploaded again are parsed from the store.
+    let tasks = run(
+        &library,
+        &worker,
+        vec![upload("sphere-b", bytes, "sphere.obj")],
+    );
+    let shape = library
+        .store()
+        .shape(tasks[0].shape().unwrap())
+        .unwrap()
+        .unwrap();
+    assert_eq!(shape.stats.vertices, cube.vertices.len());
+    worker.shutdown();
+}
+
+#[test]
+fn admitted_models_are_bounded_and_taken_once() {
+    let models = heatseek_ingest::AdmittedModels::default();
+    let mesh = heatseek_mesh::shapes::icosphere(1.0, 3);
+    let load = |m: &Mesh| {
+        heatseek_ingest::admit(
+            &heatseek_mesh::Input::bytes(&write::off(m)).named("m.off"),
+            &heatseek_mesh::LoadOptions::default(),
+            &params(),
+        )
+        .unwrap()
+    };
+    for i in 0..(heatseek_ingest::AdmittedModels::MAX + 5) {
+        models.put(format!("h{i}"), load(&mesh));
+    }
+    assert_eq!(models.len(), heatseek_ingest::AdmittedModels::MAX);
+    assert!(models.take("h0").is_none(), "the oldest went first");
+    let last = format!("h{}", heatseek_ingest::AdmittedModels::MAX + 4);
+    assert!(models.take(&last).is_some());
+    assert!(models.take(&last).is_none(), "taken once");
 }

@@ -9,4 +9,3 @@ mod common;
 
 mod bounded;
 mod library;
-mod thumbnail;

@@ -21,7 +21,7 @@
 //! or an out-of-range index (negative, relative indices included), and gives
 //! the vertex and face counts of the file.
 
-use super::{check_face_count, check_vertex_count, show, Lines};
+use super::text::{check_face_count, check_vertex_count, show, Lines};
 use crate::{Format, LoadOptions, Location, MeshError, RawMesh};
 
 const F: Format = Format::Obj;
@@ -38,7 +38,7 @@ pub(crate) fn geometry_text(bytes: &[u8]) -> Result<(Vec<u8>, usize), MeshError>
     let mut rest = text.as_str();
     while !rest.is_empty() {
         // Split at ASCII line endings: both pieces stay valid UTF-8.
-        let (line, taken) = super::split_line(rest.as_bytes());
+        let (line, taken) = super::text::split_line(rest.as_bytes());
         let line = &rest[..line.len()];
         rest = &rest[taken..];
         let trimmed = line.trim_end();
@@ -210,7 +210,7 @@ fn prescan(bytes: &[u8], opts: &LoadOptions) -> Result<(usize, usize), MeshError
                     return Err(err("a vertex needs three coordinates".into()));
                 }
                 for tok in &t[1..4] {
-                    if super::parse_f64(tok).is_none() {
+                    if super::text::parse_f64(tok).is_none() {
                         return Err(err(format!("coordinate {:?} is not a number", show(tok))));
                     }
                 }
@@ -223,7 +223,7 @@ fn prescan(bytes: &[u8], opts: &LoadOptions) -> Result<(usize, usize), MeshError
                 }
                 for tok in &t[1..] {
                     let v = tok.split(|&c| c == b'/').next().unwrap_or(b"");
-                    let idx = super::parse_i64(v).ok_or_else(|| {
+                    let idx = super::text::parse_i64(v).ok_or_else(|| {
                         err(format!("face corner {:?} is not an index", show(tok)))
                     })?;
                     // OBJ indices are 1-based; negative ones count back from

@@ -3,8 +3,10 @@
 //! per-vertex and per-face values (colours, normals) ignored, and polygon faces
 //! fan-triangulated.
 
-use super::{bounded_capacity, check_face_count, check_index, check_vertex_count, show, Lines};
-use super::{parse_f64, parse_i64, parse_u64};
+use super::text::{
+    bounded_capacity, check_face_count, check_index, check_vertex_count, show, Lines,
+};
+use super::text::{parse_f64, parse_i64, parse_u64};
 use crate::{Format, LoadOptions, Location, MeshError, RawMesh};
 
 const F: Format = Format::Off;

@@ -3,7 +3,7 @@
 //! faces from a `vertex_indices` or `vertex_index` list with any integer count
 //! and index types; other elements and properties are skipped.
 
-use super::{check_face_count, check_index, check_vertex_count, show};
+use super::text::{check_face_count, check_index, check_vertex_count, show};
 use crate::{Format, LoadOptions, Location, MeshError, RawMesh};
 
 const F: Format = Format::Ply;
@@ -137,7 +137,7 @@ fn parse_header(bytes: &[u8]) -> Result<Header, MeshError> {
     let mut elements: Vec<Element> = Vec::new();
     loop {
         // Any line ending (Rhino writes lone `\r`); a header line must have one.
-        let (line, taken) = super::split_line(&bytes[pos..]);
+        let (line, taken) = super::text::split_line(&bytes[pos..]);
         if taken == line.len() {
             return Err(MeshError::truncated(
                 F,
@@ -177,7 +177,7 @@ fn parse_header(bytes: &[u8]) -> Result<Header, MeshError> {
                 if t.len() < 3 {
                     return Err(err("`element` needs a name and a count".into()));
                 }
-                let count = super::parse_u64(t[2]).ok_or_else(|| {
+                let count = super::text::parse_u64(t[2]).ok_or_else(|| {
                     err(format!("element count {:?} is not an integer", show(t[2])))
                 })?;
                 elements.push(Element {
@@ -297,9 +297,9 @@ impl Body<'_> {
         // A `float` property is single precision: read it as f32, as a
         // binary file would store it.
         let parsed = if ty == Scalar::F32 {
-            super::parse_f32(token)
+            super::text::parse_f32(token)
         } else {
-            super::parse_f64(token)
+            super::text::parse_f64(token)
         };
         let value = parsed.ok_or_else(|| {
             MeshError::malformed(F, self.at(), format!("{:?} is not a number", show(token)))
@@ -353,7 +353,7 @@ pub fn parse(bytes: &[u8], opts: &LoadOptions) -> Result<RawMesh, MeshError> {
     let mut body = Body {
         bytes,
         pos: header.body,
-        line: super::line_breaks(&bytes[..header.body]) + 1,
+        line: super::text::line_breaks(&bytes[..header.body]) + 1,
         encoding: header.encoding,
     };
     let nv = header

@@ -6,7 +6,7 @@
 //! write that); otherwise a file starting with `solid`, without NUL bytes and
 //! with a `facet` early on, is ASCII.
 
-use super::{check_face_count, show, Lines};
+use super::text::{check_face_count, show, Lines};
 use crate::{Format, LoadOptions, Location, MeshError, RawMesh};
 
 const F: Format = Format::Stl;
@@ -48,7 +48,7 @@ fn parse_binary(bytes: &[u8], opts: &LoadOptions) -> Result<RawMesh, MeshError> 
     }
     let n = u32::from_le_bytes([bytes[80], bytes[81], bytes[82], bytes[83]]) as u64;
     let nf = check_face_count(n, opts)?;
-    super::check_vertex_count(3 * n, opts)?;
+    super::text::check_vertex_count(3 * n, opts)?;
     let need = 84 + 50 * n;
     if (bytes.len() as u64) < need {
         let whole = (bytes.len() as u64 - 84) / 50;
@@ -116,14 +116,14 @@ fn parse_ascii(bytes: &[u8], opts: &LoadOptions) -> Result<RawMesh, MeshError> {
                 let mut p = [0.0; 3];
                 for k in 0..3 {
                     // STL is single precision by definition.
-                    p[k] = super::parse_f32(t[k + 1]).ok_or_else(|| {
+                    p[k] = super::text::parse_f32(t[k + 1]).ok_or_else(|| {
                         err(
                             line,
                             format!("coordinate {:?} is not a number", show(t[k + 1])),
                         )
                     })?;
                 }
-                super::check_vertex_count(raw.vertices.len() as u64 + 1, opts)?;
+                super::text::check_vertex_count(raw.vertices.len() as u64 + 1, opts)?;
                 corners.push(raw.vertices.len() as u32);
                 raw.vertices.push(p);
             }

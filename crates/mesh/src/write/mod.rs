@@ -103,8 +103,8 @@ pub fn ply(mesh: &Mesh, encoding: PlyEncoding, double: bool) -> Vec<u8> {
 /// Face normal of triangle `f`, unit length (zero for a degenerate triangle).
 fn normal(mesh: &Mesh, f: &[u32; 3]) -> [f64; 3] {
     let [a, b, c] = f.map(|i| mesh.vertices[i as usize]);
-    let n = crate::mesh::cross(crate::mesh::sub(b, a), crate::mesh::sub(c, a));
-    let l = crate::mesh::norm(n);
+    let n = crate::vector::cross(crate::vector::sub(b, a), crate::vector::sub(c, a));
+    let l = crate::vector::norm(n);
     if l > 0.0 {
         n.map(|x| x / l)
     } else {

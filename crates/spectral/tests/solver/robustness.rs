@@ -52,7 +52,7 @@ fn two_solves_are_bit_identical() {
     // two threads are not used on a problem this small: the report says one
     let opts2 = EigenOptions { threads: 2, ..opts };
     let (c, rep) = solve_eigen(&lb, &opts2).unwrap();
-    assert!(v.len() < heatseek_spectral::solve::PARALLEL_MIN_UNKNOWNS);
+    assert!(v.len() < heatseek_spectral::factor::PARALLEL_MIN_UNKNOWNS);
     assert_eq!(rep.threads, 1);
     assert_eq!(a.eigenvalues, c.eigenvalues);
 }
@@ -61,32 +61,37 @@ fn two_solves_are_bit_identical() {
 fn two_threads_agree_with_one_above_the_parallel_bound() {
     // 260 × 64 = 16,640 vertices, above `PARALLEL_MIN_UNKNOWNS`
     let (v, f) = torus(260, 64, 1.0, 0.4);
-    assert!(v.len() >= heatseek_spectral::solve::PARALLEL_MIN_UNKNOWNS);
+    assert!(v.len() >= heatseek_spectral::factor::PARALLEL_MIN_UNKNOWNS);
     let lb = LaplaceBeltrami::assemble(&v, &f, &LaplacianOptions::default()).unwrap();
     let opts = EigenOptions {
         count: EigenCount::Fixed(40),
         method: Method::Krylov,
         ..Default::default()
     };
-    let (a, _) = solve_eigen(&lb, &opts).unwrap();
-    // column-split solves and parallel products (one thread if the cores
-    // are busy: `load::threads_available`)
-    let opts2 = EigenOptions { threads: 2, ..opts };
+    let (a, ra) = solve_eigen(&lb, &opts).unwrap();
+    assert_eq!(ra.threads, 1);
+    // column-split solves and parallel products on exactly two threads,
+    // however busy the cores are (the tests beside this one load them)
+    let opts2 = EigenOptions {
+        threads: 2,
+        exact_threads: true,
+        ..opts
+    };
     let (c, rc) = solve_eigen(&lb, &opts2).unwrap();
     let (d, rd) = solve_eigen(&lb, &opts2).unwrap();
-    // bitwise reproducible for one thread count (the tests beside this one
-    // can make the cores busy, and then a solve takes one thread)
-    if rc.threads == rd.threads {
-        assert_eq!(c.eigenvalues, d.eigenvalues);
+    assert_eq!((rc.threads, rd.threads), (2, 2));
+    // bitwise reproducible for one thread count
+    assert_eq!(c.eigenvalues, d.eigenvalues);
+    // and the same spectrum as one thread's, to rounding
+    for i in 0..40 {
+        assert!(
+            (a.eigenvalues[i] - c.eigenvalues[i]).abs() <= 1e-10 * a.eigenvalues[i].abs().max(1.0),
+            "λ_{i}: {} against {}",
+            c.eigenvalues[i],
+            a.eigenvalues[i]
+        );
     }
-    for e in [&c, &d] {
-        for i in 0..40 {
-            assert!(
-                (a.eigenvalues[i] - e.eigenvalues[i]).abs()
-                    <= 1e-10 * a.eigenvalues[i].abs().max(1.0)
-            );
-        }
-    }
+    assert!(rc.verified && ra.verified);
 }
 
 #[test]

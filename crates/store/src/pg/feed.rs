@@ -3,7 +3,7 @@
 use postgres::Transaction;
 
 use super::pool::commit;
-use super::{id, PgStore, LOCK_FEED};
+use super::store::{id, PgStore, LOCK_FEED};
 use crate::{Change, FeedLag, Pruned, Result, ShapeId, StoreError};
 
 /// Appends one row to the change feed. Call it last in a transaction: the

@@ -2,8 +2,8 @@
 
 use super::feed::feed;
 use super::pool::commit;
+use super::store::{id, PgStore, PAGE_SMALL, PAGE_SUMMARIES};
 use super::tasks::add_ref;
-use super::{id, PgStore, PAGE_SMALL, PAGE_SUMMARIES};
 use crate::codec::{decode, encode, ENCODING_LAYOUT, SHAPE_LAYOUT, SUMMARY_LAYOUT};
 use crate::{Encoding, Result, ShapeId, ShapeRecord, ShapeSummary, StoreError, VocabularyVersion};
 

@@ -6,7 +6,7 @@ use postgres::Transaction;
 
 use super::feed::feed;
 use super::pool::commit;
-use super::{id, PgStore, LOCK_RETRAIN};
+use super::store::{id, PgStore, LOCK_RETRAIN};
 use crate::codec::{decode, encode, ENCODING_LAYOUT, SHAPE_LAYOUT, SUMMARY_LAYOUT, TASK_LAYOUT};
 use crate::record::{content_hash, now_ms};
 use crate::{
@@ -344,6 +344,52 @@ pub(super) fn finish_ingest(
     result
 }
 
+/// Whether a retrain other than `task` runs now (its lease alive), under
+/// the advisory lock that serializes leasing retrains: one at a time
+/// across all processes.
+fn another_retrain_runs(tx: &mut Transaction<'_>, task: i64) -> Result<bool> {
+    tx.execute("SELECT pg_advisory_xact_lock($1)", &[&LOCK_RETRAIN])?;
+    Ok(tx
+        .query_opt(
+            "SELECT 1 FROM tasks WHERE kind = 'retrain' AND status = 'processing' \
+             AND lease_until >= now() AND id <> $1 LIMIT 1",
+            &[&task],
+        )?
+        .is_some())
+}
+
+/// Marks `task` (row `tid`) processing under a fresh lease of `owner` for
+/// `lease_ms`, counting an attempt; returns the lease's token.
+fn take_lease(
+    tx: &mut Transaction<'_>,
+    tid: i64,
+    task: &mut Task,
+    owner: &str,
+    lease_ms: f64,
+) -> Result<i64> {
+    task.status = TaskStatus::Processing;
+    task.attempts += 1;
+    task.started_ms = Some(now_ms());
+    let token: i64 = tx.query_one("SELECT nextval('lease_tokens')", &[])?.get(0);
+    tx.execute(
+        "UPDATE tasks SET status = 'processing', value = $2, lease_owner = $3, \
+         lease_token = $4, lease_until = now() + $5 * interval '1 millisecond' \
+         WHERE id = $1",
+        &[&tid, &task_value(task)?, &owner, &token, &lease_ms],
+    )?;
+    Ok(token)
+}
+
+/// Records that this process holds `task`'s lease `token`.
+fn hold(store: &PgStore, task: Task, token: i64) -> Task {
+    store
+        .held
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .insert(task.id, token);
+    task
+}
+
 pub(super) fn lease_task(store: &PgStore, lease: Duration, max_attempts: u32) -> Result<Leased> {
     let owner = store.owner.clone();
     let lease_ms = lease.as_millis().min(i64::MAX as u128) as f64;
@@ -367,20 +413,11 @@ pub(super) fn lease_task(store: &PgStore, lease: Duration, max_attempts: u32) ->
             };
             let (tid, kind): (i64, String) = (row.get(0), row.get(1));
             let mut task = decode_task(row.get(2))?;
-            if kind == "retrain" {
-                // One retrain at a time across all processes: leasing
-                // one is serialized, and waits for none to be running.
-                tx.execute("SELECT pg_advisory_xact_lock($1)", &[&LOCK_RETRAIN])?;
-                let running = tx.query_opt(
-                    "SELECT 1 FROM tasks WHERE kind = 'retrain' AND status = 'processing' \
-                     AND lease_until >= now() AND id <> $1 LIMIT 1",
-                    &[&tid],
-                )?;
-                if running.is_some() {
-                    drop(tx);
-                    without_retrain = true;
-                    continue;
-                }
+            // leasing a retrain waits for none to be running
+            if kind == "retrain" && another_retrain_runs(&mut tx, tid)? {
+                drop(tx);
+                without_retrain = true;
+                continue;
             }
             if task.attempts >= max_attempts {
                 task.status = TaskStatus::Failed;
@@ -406,16 +443,7 @@ pub(super) fn lease_task(store: &PgStore, lease: Duration, max_attempts: u32) ->
                 abandoned.push(task);
                 continue;
             }
-            task.status = TaskStatus::Processing;
-            task.attempts += 1;
-            task.started_ms = Some(now_ms());
-            let token: i64 = tx.query_one("SELECT nextval('lease_tokens')", &[])?.get(0);
-            tx.execute(
-                "UPDATE tasks SET status = 'processing', value = $2, lease_owner = $3, \
-                 lease_token = $4, lease_until = now() + $5 * interval '1 millisecond' \
-                 WHERE id = $1",
-                &[&tid, &task_value(&task)?, &owner, &token, &lease_ms],
-            )?;
+            let token = take_lease(&mut tx, tid, &mut task, &owner, lease_ms)?;
             commit(tx)?;
             return Ok(LeasedRows {
                 task: Some((task, token)),
@@ -424,14 +452,7 @@ pub(super) fn lease_task(store: &PgStore, lease: Duration, max_attempts: u32) ->
         }
     })?;
     let LeasedRows { task, abandoned } = leased;
-    let task = task.map(|(task, token)| {
-        store
-            .held
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .insert(task.id, token);
-        task
-    });
+    let task = task.map(|(task, token)| hold(store, task, token));
     Ok(crate::Leased { task, abandoned })
 }
 
@@ -449,39 +470,15 @@ pub(super) fn claim_task(store: &PgStore, task: TaskId, lease: Duration) -> Resu
             return Ok(None);
         };
         let mut t = decode_task(row.get(0))?;
-        if matches!(t.kind, TaskKind::Retrain(_)) {
-            // One retrain at a time, as for leases.
-            tx.execute("SELECT pg_advisory_xact_lock($1)", &[&LOCK_RETRAIN])?;
-            let running = tx.query_opt(
-                "SELECT 1 FROM tasks WHERE kind = 'retrain' AND status = 'processing' \
-                 AND lease_until >= now() AND id <> $1 LIMIT 1",
-                &[&id(task)],
-            )?;
-            if running.is_some() {
-                return Ok(None);
-            }
+        // one retrain at a time, as for leases
+        if matches!(t.kind, TaskKind::Retrain(_)) && another_retrain_runs(&mut tx, id(task))? {
+            return Ok(None);
         }
-        t.status = TaskStatus::Processing;
-        t.attempts += 1;
-        t.started_ms = Some(now_ms());
-        let token: i64 = tx.query_one("SELECT nextval('lease_tokens')", &[])?.get(0);
-        tx.execute(
-            "UPDATE tasks SET status = 'processing', value = $2, lease_owner = $3, \
-             lease_token = $4, lease_until = now() + $5 * interval '1 millisecond' \
-             WHERE id = $1",
-            &[&id(task), &task_value(&t)?, &owner, &token, &lease_ms],
-        )?;
+        let token = take_lease(&mut tx, id(task), &mut t, &owner, lease_ms)?;
         commit(tx)?;
         Ok(Some((t, token)))
     })?;
-    Ok(claimed.map(|(t, token)| {
-        store
-            .held
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .insert(t.id, token);
-        t
-    }))
+    Ok(claimed.map(|(t, token)| hold(store, t, token)))
 }
 
 /// Extends this process's leases, on the lease connection. A lease is lost

@@ -2,7 +2,7 @@
 
 use super::feed::feed;
 use super::pool::commit;
-use super::PgStore;
+use super::store::PgStore;
 use crate::codec::{decode, encode, VOCABULARY_LAYOUT};
 use crate::{Result, ShapeId, StoreError, VocabularyRecord, VocabularyVersion};
 

@@ -24,7 +24,7 @@ fn quick() -> StoreOptions {
 }
 
 /// A SQL statement on the store's database (a test's own connection).
-fn sql(url: &str, statement: &str) {
+pub fn sql(url: &str, statement: &str) {
     let (url, statement) = (url.to_string(), statement.to_string());
     std::thread::spawn(move || {
         let mut c = postgres::Client::connect(&url, postgres::NoTls).unwrap();

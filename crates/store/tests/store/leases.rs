@@ -53,8 +53,7 @@ fn two_processes_never_hold_one_task_and_a_lapsed_lease_moves_on() {
             upload("z", b"z"),
         ])
         .unwrap();
-    let short = Duration::from_millis(300);
-    let t1 = p1.lease_task(short, 5).unwrap().task.expect("a task");
+    let t1 = p1.lease_task(LONG, 5).unwrap().task.expect("a task");
     let t2 = p2.lease_task(LONG, 5).unwrap().task.expect("a task");
     let t3 = p2.lease_task(LONG, 5).unwrap().task.expect("a task");
     let mut ids = vec![t1.id, t2.id, t3.id];
@@ -64,9 +63,16 @@ fn two_processes_never_hold_one_task_and_a_lapsed_lease_moves_on() {
     assert_eq!((t1.attempts, t1.status), (1, TaskStatus::Processing));
     assert!(p2.lease_task(LONG, 5).unwrap().task.is_none(), "all held");
     assert_eq!(p2.task_counts().unwrap(), [0, 3, 0, 0]);
-    // p1 stops renewing (as a killed worker would): its lease lapses and
-    // the task goes to p2, which counts the second attempt.
-    std::thread::sleep(Duration::from_millis(500));
+    // p1 stops renewing (as a killed worker would): its lease lapses (its
+    // time is moved past here, as it would pass) and the task goes to p2,
+    // which counts the second attempt.
+    super::bad_day::sql(
+        &_url,
+        &format!(
+            "UPDATE tasks SET lease_until = now() - interval '1 second' WHERE id = {}",
+            t1.id
+        ),
+    );
     let again = p2
         .lease_task(LONG, 5)
         .unwrap()
@@ -218,7 +224,7 @@ fn commits_and_the_vocabulary_switch_check_each_other() {
 }
 
 #[test]
-fn the_change_feed_lists_every_acknowledged_write_in_order() {
+fn the_change_feed_lists_every_kind_of_acknowledged_write_in_order() {
     let (_url, p1, p2) = two_processes();
     assert_eq!(p1.change_head().unwrap(), 0);
     let a = super::ingest(&p1, "a", b"a", None);
@@ -305,5 +311,73 @@ fn sslmode_require_encrypts_and_verifies_the_server() {
     assert!(
         message.contains("certificate") || message.contains("UnknownIssuer"),
         "{message}"
+    );
+}
+
+#[test]
+fn a_follower_never_skips_a_change_committed_by_concurrent_writers() {
+    // Rows are numbered under an advisory lock held to the commit, so the
+    // feed's order is the commit order: a follower reading `seq > cursor`
+    // while writers commit never passes a row that commits later with a
+    // smaller number. Four writers commit at once while one follows.
+    let url = heatseek_store::testpg::database();
+    let writers: Vec<PgStore> = (0..4)
+        .map(|_| PgStore::open(&url, StoreOptions::default()).unwrap())
+        .collect();
+    let follower = PgStore::open(&url, StoreOptions::default()).unwrap();
+    let done = std::sync::atomic::AtomicBool::new(false);
+    let (committed, seen) = std::thread::scope(|s| {
+        let handles: Vec<_> = writers
+            .iter()
+            .enumerate()
+            .map(|(w, store)| {
+                s.spawn(move || {
+                    let mut shapes = Vec::new();
+                    for i in 0..40 {
+                        let name = format!("w{w}-{i}");
+                        store
+                            .enqueue_ingest(vec![upload(&name, name.as_bytes())])
+                            .unwrap();
+                        let t = store.lease_task(LONG, 5).unwrap().task.expect("a task");
+                        let done = succeeded(t.clone());
+                        store
+                            .finish_ingest(&done, Some(&outcome(&done, None)))
+                            .unwrap();
+                        shapes.push(t.shape().unwrap());
+                    }
+                    shapes
+                })
+            })
+            .collect();
+        let reader = s.spawn(|| {
+            let (mut cursor, mut seen) = (0u64, Vec::new());
+            loop {
+                let last_round = done.load(std::sync::atomic::Ordering::SeqCst);
+                for c in follower.changes(cursor, 1000).unwrap() {
+                    assert!(c.seq > cursor, "in order");
+                    cursor = c.seq;
+                    if let ChangeKind::Stored(id) = c.what {
+                        seen.push(id);
+                    }
+                }
+                if last_round {
+                    return seen;
+                }
+            }
+        });
+        let mut committed: Vec<u64> = handles
+            .into_iter()
+            .flat_map(|h| h.join().unwrap())
+            .collect();
+        done.store(true, std::sync::atomic::Ordering::SeqCst);
+        committed.sort();
+        (committed, reader.join().unwrap())
+    });
+    let mut sorted = seen.clone();
+    sorted.sort();
+    assert_eq!(committed.len(), 160);
+    assert_eq!(
+        sorted, committed,
+        "every committed shape seen once, none skipped"
     );
 }

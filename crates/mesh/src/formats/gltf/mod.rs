@@ -384,7 +384,7 @@ impl Walk<'_> {
             4 => len / 3,
             _ => len.saturating_sub(2),
         };
-        super::check_face_count((self.raw.faces.len() + triangles) as u64, self.opts)?;
+        super::text::check_face_count((self.raw.faces.len() + triangles) as u64, self.opts)?;
         // A mirroring transform (negative determinant) flips every
         // triangle's winding; triangles of a strip alternate theirs.
         let mirror = det3(world) < 0.0;
@@ -426,7 +426,7 @@ impl Walk<'_> {
     /// of the first.
     fn push_vertices(&mut self, positions: &[f64], world: &Mat4) -> Result<usize, MeshError> {
         let n = positions.len() / 3;
-        super::check_vertex_count((self.raw.vertices.len() + n) as u64, self.opts)?;
+        super::text::check_vertex_count((self.raw.vertices.len() + n) as u64, self.opts)?;
         let base = self.raw.vertices.len();
         self.raw.vertices.reserve(n);
         for p in positions.chunks_exact(3) {

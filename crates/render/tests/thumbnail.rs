@@ -7,9 +7,9 @@
 use std::f64::consts::PI;
 use std::io::Cursor;
 
-use heatseek_ingest::thumbnail::{rasterize, render_thumbnail, ThumbnailOptions, FILL};
 use heatseek_mesh::shapes::{ellipsoid, icosphere, rectangle, rotation, torus, transformed};
 use heatseek_mesh::Mesh;
+use heatseek_render::{rasterize, render_thumbnail, ThumbnailOptions, FILL};
 
 /// Decodes a PNG, checking it is 8-bit RGBA; returns (width, height, pixels).
 fn decode(bytes: &[u8]) -> (u32, u32, Vec<u8>) {

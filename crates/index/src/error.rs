@@ -1,0 +1,26 @@
+//! Why an index operation was refused.
+
+/// Why an index operation was refused.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum IndexError {
+    #[error("an index needs a vector dimension of at least 1")]
+    ZeroDimension,
+    #[error("vector dimension {dim} exceeds the supported maximum {max}")]
+    DimensionTooLarge { dim: usize, max: usize },
+    #[error("vector has {got} entries, the index holds vectors of {expected}")]
+    DimensionMismatch { expected: usize, got: usize },
+    #[error("vector entry {position} is not a finite number")]
+    NonFinite { position: usize },
+}
+
+impl IndexError {
+    /// A stable machine-readable code for the error.
+    pub fn code(&self) -> &'static str {
+        match self {
+            IndexError::ZeroDimension => "index.zero_dimension",
+            IndexError::DimensionTooLarge { .. } => "index.dimension_too_large",
+            IndexError::DimensionMismatch { .. } => "index.dimension_mismatch",
+            IndexError::NonFinite { .. } => "index.non_finite",
+        }
+    }
+}

@@ -1,0 +1,88 @@
+//! `[ranking]`: the settings of the comparison, and the map a stored bag
+//! goes through before the L1 index.
+
+use serde::{Deserialize, Serialize};
+
+/// The map applied to a bag (BoF, or the upper triangle of SS-BoF) before
+/// L1 comparison.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum BagNormalization {
+    /// The bag as eq. 6 / eq. 8 define it (the paper).
+    None,
+    /// f / ‖f‖₁.
+    L1,
+    /// √(f / ‖f‖₁) (negative round-off entries count as 0).
+    #[default]
+    Hellinger,
+}
+
+/// `[ranking]` in the configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RankingParams {
+    pub bag_normalization: BagNormalization,
+    /// Nearest shapes averaged into the query (0: no query expansion), at
+    /// most a quarter of the library. Not applied to Shape DNA, the paper's
+    /// baseline. 4 rather than the study's half-1 best of 8 (10.17% against
+    /// 10.03% EER, within the vocabulary-seed spread): a class smaller than
+    /// the expansion pulls strangers in.
+    pub query_expansion: usize,
+    /// k of the neighbourhood scaling (0: off, the paper): BoF and SS-BoF
+    /// distances are divided by max(r_q, r_x). Reported distances are then
+    /// these scaled values, about 1 at a shape's typical neighbour. 25 by the
+    /// study (about one benchmark class: 15 to 40 were all better than none).
+    pub neighbourhood: usize,
+    /// Libraries of more shapes than this rank without the scaling: keeping
+    /// every shape's k nearest distances exact costs a pass over the library
+    /// per insert and N passes to build (O(N²) at start), which is what
+    /// bounds it.
+    pub neighbourhood_max_shapes: usize,
+}
+
+impl Default for RankingParams {
+    fn default() -> Self {
+        RankingParams {
+            bag_normalization: BagNormalization::Hellinger,
+            query_expansion: 4,
+            neighbourhood: 25,
+            neighbourhood_max_shapes: 20_000,
+        }
+    }
+}
+
+impl RankingParams {
+    /// The paper's comparison: raw bags, no expansion, no neighbourhood
+    /// scaling.
+    pub fn paper() -> Self {
+        RankingParams {
+            bag_normalization: BagNormalization::None,
+            query_expansion: 0,
+            neighbourhood: 0,
+            ..RankingParams::default()
+        }
+    }
+}
+
+/// The vector the index compares for `bag` (length unchanged).
+pub fn normalize_bag(bag: &[f32], normalization: BagNormalization) -> Vec<f32> {
+    match normalization {
+        BagNormalization::None => bag.to_vec(),
+        BagNormalization::L1 | BagNormalization::Hellinger => {
+            let total: f64 = bag.iter().map(|&v| v.max(0.0) as f64).sum();
+            if total <= 0.0 {
+                return vec![0.0; bag.len()];
+            }
+            bag.iter()
+                .map(|&v| {
+                    let p = v.max(0.0) as f64 / total;
+                    if normalization == BagNormalization::Hellinger {
+                        p.sqrt() as f32
+                    } else {
+                        p as f32
+                    }
+                })
+                .collect()
+        }
+    }
+}

@@ -1,0 +1,10 @@
+#![doc = include_str!("../README.md")]
+// Index loops mirror the 3 × 3 algebra and the pixel grids.
+#![allow(clippy::needless_range_loop)]
+
+mod frame;
+mod raster;
+pub mod thumbnail;
+mod view;
+
+pub use thumbnail::{rasterize, render_thumbnail, ThumbnailOptions, FILL, MAX_SIZE};
