@@ -48,7 +48,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use axum::extract::{DefaultBodyLimit, MatchedPath, Request, State};
-use axum::http::{header, HeaderValue, Method as HttpMethod, StatusCode};
+use axum::http::{header, HeaderValue, StatusCode};
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
@@ -61,38 +61,18 @@ use tower_http::trace::TraceLayer;
 pub use config::ServerConfig;
 pub use error::ApiError;
 pub use metrics::Metrics;
-pub use openapi::ApiDoc;
+pub use openapi::{document as openapi_document, ApiDoc, ROUTES};
 pub use state::AppState;
 pub use views::query_summary;
 
 /// The application: routes, auth, metrics, request ids, tracing, limits.
 pub fn app(state: Arc<AppState>) -> Router {
     let limit = usize::try_from(state.config.max_body_bytes).unwrap_or(usize::MAX);
-    Router::new()
-        .route("/shapes", post(routes::upload).get(routes::list_shapes))
-        .route(
-            "/shapes/{id}",
-            get(routes::get_shape).delete(routes::delete_shape),
-        )
-        .route("/shapes/{id}/model", get(routes::get_model))
-        .route("/shapes/{id}/similar", get(routes::similar))
-        .route("/search", post(routes::search))
-        .route("/tasks", get(routes::list_tasks))
-        .route("/tasks/{id}", get(routes::get_task))
-        .route("/vocabulary", get(routes::vocabulary))
-        .route("/vocabulary/retrain", post(routes::retrain))
-        .route("/health", get(routes::health))
-        .route("/metrics", get(routes::metrics))
-        .route("/openapi.json", get(openapi::openapi))
-        .route("/shapes/{id}/thumbnail.png", get(web::thumbnail))
-        .route("/shapes/{id}/mesh", get(web::shape_mesh))
-        .route("/mesh", post(web::posted_mesh))
-        .route("/", get(web::index))
-        .route("/app.js", get(web::app_js))
-        .route("/style.css", get(web::style_css))
-        .route("/vendor/three.module.min.js", get(web::three_js))
-        .route("/vendor/three.core.min.js", get(web::three_core_js))
-        .route("/vendor/OrbitControls.js", get(web::orbit_js))
+    let mut router = Router::new();
+    for &(method, path) in ROUTES {
+        router = router.route(path, handler(method, path));
+    }
+    router
         .fallback(routes::not_found)
         .method_not_allowed_fallback(routes::method_not_allowed)
         .layer(axum::middleware::from_fn_with_state(state.clone(), authorize))
@@ -113,10 +93,35 @@ pub fn app(state: Arc<AppState>) -> Router {
         .with_state(state)
 }
 
-/// Whether a request writes (needs the admin key when one is configured).
-fn is_write(method: &HttpMethod, path: &str) -> bool {
-    (method == HttpMethod::POST && (path == "/shapes" || path == "/vocabulary/retrain"))
-        || method == HttpMethod::DELETE
+/// The handler of a route of [`ROUTES`] (the router is made from that
+/// list, so that it answers exactly the routes the document describes).
+fn handler(method: &str, path: &str) -> axum::routing::MethodRouter<Arc<AppState>> {
+    match (method, path) {
+        ("POST", "/shapes") => post(routes::upload),
+        ("GET", "/shapes") => get(routes::list_shapes),
+        ("GET", "/shapes/{id}") => get(routes::get_shape),
+        ("DELETE", "/shapes/{id}") => axum::routing::delete(routes::delete_shape),
+        ("GET", "/shapes/{id}/model") => get(routes::get_model),
+        ("GET", "/shapes/{id}/similar") => get(routes::similar),
+        ("POST", "/search") => post(routes::search),
+        ("GET", "/tasks") => get(routes::list_tasks),
+        ("GET", "/tasks/{id}") => get(routes::get_task),
+        ("GET", "/vocabulary") => get(routes::vocabulary),
+        ("POST", "/vocabulary/retrain") => post(routes::retrain),
+        ("GET", "/health") => get(routes::health),
+        ("GET", "/metrics") => get(routes::metrics),
+        ("GET", "/openapi.json") => get(openapi::openapi),
+        ("GET", "/shapes/{id}/thumbnail.png") => get(web::thumbnail),
+        ("GET", "/shapes/{id}/mesh") => get(web::shape_mesh),
+        ("POST", "/mesh") => post(web::posted_mesh),
+        ("GET", "/") => get(web::index),
+        ("GET", "/app.js") => get(web::app_js),
+        ("GET", "/style.css") => get(web::style_css),
+        ("GET", "/vendor/three.module.min.js") => get(web::three_js),
+        ("GET", "/vendor/three.core.min.js") => get(web::three_core_js),
+        ("GET", "/vendor/OrbitControls.js") => get(web::orbit_js),
+        _ => panic!("{method} {path} is in ROUTES without a handler"),
+    }
 }
 
 /// Constant-time comparison, so that a key cannot be guessed by timing.
@@ -126,18 +131,13 @@ fn same_key(given: &str, key: &str) -> bool {
 }
 
 async fn authorize(State(s): State<Arc<AppState>>, req: Request, next: Next) -> Response {
-    let path = req.uri().path();
-    // Liveness, and the page's static files (the page asks for the key).
-    let public = path == "/health"
-        || (req.method() == HttpMethod::GET
-            && (path == "/"
-                || path == "/app.js"
-                || path == "/style.css"
-                || path.starts_with("/vendor/")));
-    if public {
+    // Liveness and the page's static files need no key (the page asks for
+    // one); writes need the admin key: the rule the document states.
+    let access = openapi::access(req.method().as_str(), req.uri().path());
+    if access == openapi::Access::Public {
         return next.run(req).await;
     }
-    let write = is_write(req.method(), path);
+    let write = access == openapi::Access::Write;
     let admin = s.config.admin_key.as_deref();
     let read = s.config.read_key.as_deref();
     // Keys that grant this request.

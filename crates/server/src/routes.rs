@@ -23,6 +23,7 @@ use crate::views::*;
 // ---------------------------------------------------------------- uploads
 
 #[derive(Debug, Default, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct UploadParams {
     /// Name of the shape (default: the file name).
     pub name: Option<String>,
@@ -207,6 +208,7 @@ pub async fn upload(
 // ---------------------------------------------------------------- shapes
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct PageParams {
     /// Shapes per page (default 20).
     pub limit: Option<usize>,
@@ -317,6 +319,7 @@ pub async fn delete_shape(
 // ---------------------------------------------------------------- search
 
 #[derive(Debug, Default, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct SearchParams {
     /// How many matches (default 10; may be as large as the library).
     pub k: Option<usize>,
@@ -394,6 +397,7 @@ pub async fn search(
 }
 
 #[derive(Debug, Default, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct SimilarParams {
     /// How many matches (default 10; may be as large as the library).
     pub k: Option<usize>,
@@ -449,6 +453,7 @@ pub async fn get_task(
 }
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct TaskParams {
     /// enqueued, processing, succeeded or failed.
     pub status: Option<String>,
@@ -498,6 +503,7 @@ pub struct RetrainBody {
 }
 
 #[derive(Debug, Default, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct WaitParams {
     /// Answer when the task is done.
     #[serde(default)]

@@ -42,21 +42,39 @@ fn asset(content_type: &'static str, body: &'static str, cache: bool) -> Respons
         .into_response()
 }
 
+/// The web page.
+#[utoipa::path(get, path = "/", tag = "web",
+    responses((status = 200, description = "The page", content_type = "text/html")))]
 pub async fn index() -> Response {
     asset("text/html; charset=utf-8", INDEX, false)
 }
+/// The page's script.
+#[utoipa::path(get, path = "/app.js", tag = "web",
+    responses((status = 200, description = "Script", content_type = "text/javascript")))]
 pub async fn app_js() -> Response {
     asset("text/javascript; charset=utf-8", APP, false)
 }
+/// The page's style sheet.
+#[utoipa::path(get, path = "/style.css", tag = "web",
+    responses((status = 200, description = "Style sheet", content_type = "text/css")))]
 pub async fn style_css() -> Response {
     asset("text/css; charset=utf-8", STYLE, false)
 }
+/// three.js (vendored), for the page's 3D view.
+#[utoipa::path(get, path = "/vendor/three.module.min.js", tag = "web",
+    responses((status = 200, description = "Script", content_type = "text/javascript")))]
 pub async fn three_js() -> Response {
     asset("text/javascript; charset=utf-8", THREE, true)
 }
+/// three.js's core (vendored).
+#[utoipa::path(get, path = "/vendor/three.core.min.js", tag = "web",
+    responses((status = 200, description = "Script", content_type = "text/javascript")))]
 pub async fn three_core_js() -> Response {
     asset("text/javascript; charset=utf-8", THREE_CORE, true)
 }
+/// three.js's orbit controls (vendored).
+#[utoipa::path(get, path = "/vendor/OrbitControls.js", tag = "web",
+    responses((status = 200, description = "Script", content_type = "text/javascript")))]
 pub async fn orbit_js() -> Response {
     asset("text/javascript; charset=utf-8", ORBIT, true)
 }
@@ -121,6 +139,7 @@ pub async fn thumbnail(State(s): State<SharedState>, Id(id): Id) -> Result<Respo
 }
 
 #[derive(Debug, Default, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct MeshParams {
     /// Also compute the heat kernel signature k_t(x, x) at this diffusion
     /// time (on the shape rescaled to area A0); `default` takes the

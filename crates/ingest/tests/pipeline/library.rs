@@ -674,7 +674,13 @@ fn a_model_admitted_by_this_process_travels_with_its_task_instead_of_being_parse
     )
     .unwrap();
     assert!(worker.runs_tasks());
-    worker.offer_admitted(heatseek_store::content_hash(&bytes), admitted);
+    let key = heatseek_ingest::admitted_key(
+        &heatseek_store::content_hash(&bytes),
+        None,
+        Some("sphere.obj"),
+        "sphere-a",
+    );
+    worker.offer_admitted(key, admitted);
     let tasks = run(
         &library,
         &worker,
