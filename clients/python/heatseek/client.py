@@ -300,10 +300,14 @@ class Client:
         k: int = 10,
         method: Optional[str] = None,
         collection: Optional[str] = None,
+        filename: Optional[str] = None,
     ) -> SearchResult:
         """The stored shapes most like a model (not stored), nearest first.
-        ``method``: ``ssbof`` (the server's default), ``bof`` or ``shapedna``."""
+        ``method``: ``ssbof`` (the server's default), ``bof`` or ``shapedna``;
+        ``filename`` names a model given as bytes (its extension tells the
+        format when the content does not)."""
         data, file_name = _model_bytes(model)
+        file_name = filename or file_name
         v = self._call(
             "search",
             query={"k": k, "method": method, "collection": collection, "filename": file_name},
