@@ -1,6 +1,8 @@
-//! `heatseek inspect FILE… [--json]`: load each file and report what a user
-//! needs to know about it, or its typed error. One bad file does not stop the
-//! others; the exit code is 1 if any failed.
+//! `heatseek inspect FILE… [--json] [--working]`: load each file and report
+//! what a user needs to know about it, or its typed error; with `--working`,
+//! also what the working resolution makes of it (the mesh the spectrum is
+//! computed on). One bad file does not stop the others; the exit code is 1
+//! if any failed.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -31,10 +33,15 @@ pub struct Args {
     /// Welding tolerance, relative to the bounding-box diagonal (negative: off).
     #[arg(long, allow_hyphen_values = true)]
     weld_tolerance: Option<f64>,
+    /// Also build the working mesh (`[pipeline.resolution]`) and report it.
+    #[arg(long)]
+    working: bool,
 }
 
 pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
-    let mut opts = Config::load(args.config.as_deref())?.mesh;
+    let config = Config::load(args.config.as_deref())?;
+    let resolution = config.pipeline.resolution;
+    let mut opts = config.mesh;
     opts.max_vertices = args.max_vertices.unwrap_or(opts.max_vertices);
     opts.max_faces = args.max_faces.unwrap_or(opts.max_faces);
     opts.weld_tolerance = args.weld_tolerance.unwrap_or(opts.weld_tolerance);
@@ -48,10 +55,31 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         if result.is_err() {
             failed += 1;
         }
+        let working = match (&result, args.working) {
+            (Ok(m), true) => Some(
+                heatseek_mesh::working_mesh_of(&m.mesh, &resolution, Some(m.stats.components)).1,
+            ),
+            _ => None,
+        };
         if args.json {
-            println!("{}", to_json(path, &result, seconds));
+            let mut v = to_json(path, &result, seconds);
+            if let Some(w) = &working {
+                v["working"] = json!(w);
+            }
+            println!("{v}");
         } else {
             print_text(path, &result, seconds);
+            if let Some(w) = &working {
+                println!(
+                    "  working mesh    {} vertices, {} faces, {} components ({}, {:.1} ms; {} gap vertices welded)",
+                    w.vertices_after,
+                    w.faces_after,
+                    w.components_after,
+                    w.action,
+                    w.ms,
+                    w.gap_vertices_welded
+                );
+            }
         }
     }
     if !args.json && args.files.len() > 1 {

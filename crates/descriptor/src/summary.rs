@@ -59,6 +59,24 @@ pub struct ShapeSummary {
 }
 
 impl ShapeSummary {
+    /// The area-weighted mean signature of the shape, Σ_s a_s p_s / Σ_s a_s
+    /// (length D): one vector that two tessellations of one surface should
+    /// share.
+    pub fn mean_signature(&self) -> Vec<f64> {
+        let d = self.descriptors.len() / self.areas.len().max(1);
+        let total: f64 = self.areas.iter().map(|&a| a as f64).sum();
+        (0..d)
+            .map(|j| {
+                self.areas
+                    .iter()
+                    .enumerate()
+                    .map(|(c, &a)| a as f64 * self.descriptors[c * d + j] as f64)
+                    .sum::<f64>()
+                    / total
+            })
+            .collect()
+    }
+
     /// Groups the valid vertices of a shape into micro-clusters of its
     /// signatures `descriptors` (#V by D) by weighted k-means (weights: vertex
     /// areas).

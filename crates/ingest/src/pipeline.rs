@@ -225,7 +225,7 @@ pub fn process_loaded(model: Loaded, params: &PipelineParams) -> Result<Processe
     let lb = LaplaceBeltrami::assemble(&work.vertices, &work.faces, &params.laplacian.options())?;
     stage(&mut stages, "laplacian", t);
     let t = Instant::now();
-    let k = params.eigenpairs.min(n - 1).max(need);
+    let k = eigenpairs_for(n, resolution.components_after, params).max(need);
     let mut outcome = try_solves(&lb, k, params.threads, false)?;
     if let Err(reason) = &outcome {
         if !params.laplacian.intrinsic_delaunay {
@@ -251,7 +251,30 @@ pub fn process_loaded(model: Loaded, params: &PipelineParams) -> Result<Processe
                 .map(|(basis, report, a)| (basis, report, a + FALLBACK_ATTEMPT_OFFSET));
         }
     }
-    let (basis, report, eigen_attempts) = outcome.map_err(unverified)?;
+    let (mut basis, mut report, mut eigen_attempts) = outcome.map_err(unverified)?;
+    // Zero eigenvalues beyond the parts the mesh has (a part the Laplacian
+    // sees as several: pieces joined only through faces whose cotangent
+    // weights vanish) take pairs from Shape DNA and the signatures: solved
+    // once more with one pair more per extra zero.
+    let zeros = zero_eigenvalues(&basis);
+    let components = resolution.components_after.max(1);
+    if zeros > components && basis.eigenvalues.len() < n {
+        let k2 = (k + zeros - components).min(n);
+        // on the Laplacian that verified (the intrinsic one after a fallback)
+        let lb2 = if eigen_attempts > FALLBACK_ATTEMPT_OFFSET {
+            let opts = LaplacianOptions {
+                intrinsic_delaunay: true,
+                ..params.laplacian.options()
+            };
+            LaplaceBeltrami::assemble(&work.vertices, &work.faces, &opts)?
+        } else {
+            lb
+        };
+        let (b, r, a) = try_solves(&lb2, k2, params.threads, true)?.map_err(unverified)?;
+        basis = b;
+        report = r;
+        eigen_attempts += a;
+    }
     stage(&mut stages, "eigen", t);
 
     let t = Instant::now();
@@ -301,6 +324,35 @@ pub fn process_loaded(model: Loaded, params: &PipelineParams) -> Result<Processe
         thumbnail,
         stages,
     })
+}
+
+/// The eigenpairs asked of a working mesh of `vertices` vertices and
+/// `components` parts: [`PipelineParams::eigenpairs`] for one part, and
+/// one more for every further part.
+///
+/// Each part without a Dirichlet boundary has a zero eigenvalue (its
+/// constant), which carries no geometry. A fixed count would leave a model
+/// of 40 separate parts (a keyboard's keys) with 40 of its 130 pairs
+/// spent on constants, and Shape DNA, 100 eigenvalues after the zeros,
+/// without enough pairs. With one pair more per part the count of non-zero
+/// eigenvalues below a given λ is what Weyl's law gives for the model's
+/// whole area, however many parts it is made of (the part-count-independent
+/// reading): λ_j·A ≈ 4πj summed over the parts is the law of their union.
+///
+/// Inputs: the working mesh's vertex and part counts. Output: k ≤ vertices − 1.
+pub fn eigenpairs_for(vertices: usize, components: usize, params: &PipelineParams) -> usize {
+    (params.eigenpairs + components.saturating_sub(1)).min(vertices.saturating_sub(1))
+}
+
+/// Eigenvalues of a basis that are zero up to round-off (the test of
+/// `heatseek_descriptor::Spectrum::zero_eigenvalues`: λ·A below 1e-6).
+fn zero_eigenvalues(basis: &Eigenbasis) -> usize {
+    let area: f64 = basis.mass.iter().sum();
+    basis
+        .eigenvalues
+        .iter()
+        .take_while(|&&l| l * area < 1e-6)
+        .count()
 }
 
 /// Refuses a working mesh too coarse for the pipeline; returns the fewest
@@ -447,7 +499,15 @@ fn try_solves(
                     report.computed_below
                 ));
             }
-            Err(e @ (SpectralError::NoConvergence(_) | SpectralError::Verification(_))) => {
+            // a factorization that lost positive definiteness to rounding
+            // (needle triangles of weight ~1e6 beside masses of 1e-9: a
+            // sword's blade) is retried like an unverified result: the
+            // next attempt's shift is ten times farther below the spectrum
+            Err(
+                e @ (SpectralError::NoConvergence(_)
+                | SpectralError::Verification(_)
+                | SpectralError::Factorization(_)),
+            ) => {
                 last = Some(e.to_string());
             }
             Err(e) => return Err(e.into()),

@@ -174,6 +174,51 @@ pub fn capsule(radius: f64, length: f64, subdivisions: u32) -> Mesh {
     Mesh { vertices, faces }
 }
 
+/// A surface of revolution about z, open at its last ring: the profile
+/// `profile` of (ring radius, z) points runs from a first point on the axis
+/// (radius 0: the pole, one vertex) to the rim; `around` vertices per ring.
+/// A cup is the profile (0, 0), (r, 0), (r, h) (sampled finely), a bowl a
+/// quarter circle; the faces face outwards for a profile that climbs.
+pub fn revolution(profile: &[[f64; 2]], around: usize) -> Mesh {
+    use std::f64::consts::PI;
+    let around = around.max(3);
+    let mut vertices = vec![[0.0, 0.0, profile.first().map_or(0.0, |p| p[1])]];
+    for p in &profile[1..] {
+        for i in 0..around {
+            let u = 2.0 * PI * i as f64 / around as f64;
+            vertices.push([p[0] * u.cos(), p[0] * u.sin(), p[1]]);
+        }
+    }
+    let id = |ring: usize, i: usize| (1 + ring * around + i % around) as u32;
+    let mut faces = Vec::new();
+    for i in 0..around {
+        faces.push([0, id(0, i + 1), id(0, i)]);
+    }
+    for ring in 0..profile.len().saturating_sub(2) {
+        for i in 0..around {
+            faces.push([id(ring, i), id(ring, i + 1), id(ring + 1, i + 1)]);
+            faces.push([id(ring, i), id(ring + 1, i + 1), id(ring + 1, i)]);
+        }
+    }
+    Mesh { vertices, faces }
+}
+
+/// The profile of a polyline through `corners` ((radius, z) points), each
+/// segment sampled at about `step` (for [`revolution`]).
+pub fn sampled_profile(corners: &[[f64; 2]], step: f64) -> Vec<[f64; 2]> {
+    let mut out = vec![corners[0]];
+    for w in corners.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        let len = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
+        let n = ((len / step).round() as usize).max(1);
+        for k in 1..=n {
+            let t = k as f64 / n as f64;
+            out.push([a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])]);
+        }
+    }
+    out
+}
+
 /// An ellipsoid with semi-axes `a`, `b`, `c` (a scaled icosphere).
 pub fn ellipsoid(a: f64, b: f64, c: f64, subdivisions: u32) -> Mesh {
     let mut m = icosphere(1.0, subdivisions);
@@ -242,6 +287,84 @@ pub fn rotation(axis: [f64; 3], angle: f64) -> [[f64; 3]; 3] {
         [t * x * y + s * z, t * y * y + c, t * y * z - s * x],
         [t * x * z - s * y, t * y * z + s * x, t * z * z + c],
     ]
+}
+
+/// A box `size` (its lower corner at `at`) as six grids of `n` cells per
+/// unit length (vertices repeated along the box's edges: the loader welds
+/// them), faces outward.
+pub fn grid_box(size: [f64; 3], at: [f64; 3], n: usize, m: &mut Mesh) {
+    for axis in 0..3 {
+        let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);
+        let (nu, nv) = (
+            ((size[u] * n as f64).round() as usize).max(1),
+            ((size[v] * n as f64).round() as usize).max(1),
+        );
+        for side in 0..2 {
+            let base = m.vertices.len() as u32;
+            for j in 0..=nv {
+                for i in 0..=nu {
+                    let mut p = at;
+                    p[axis] += side as f64 * size[axis];
+                    p[u] += size[u] * i as f64 / nu as f64;
+                    p[v] += size[v] * j as f64 / nv as f64;
+                    m.vertices.push(p);
+                }
+            }
+            let id = |i: usize, j: usize| base + (j * (nu + 1) + i) as u32;
+            for j in 0..nv {
+                for i in 0..nu {
+                    let (a, b, c, d) = (id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1));
+                    if side == 1 {
+                        m.faces.push([a, b, c]);
+                        m.faces.push([a, c, d]);
+                    } else {
+                        m.faces.push([a, c, b]);
+                        m.faces.push([a, d, c]);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The resolution ladder's model at `n` grid cells per unit length (about
+/// 4 n² vertices): a 1 × 0.8 × 0.6 box with a square hole in its top, cut
+/// in two along x = 0.5 with the pieces 1e-4 apart, and a small box
+/// touching its corner in one vertex. Every `n` (a multiple of 10) gives
+/// the same surface exactly: flat faces, every feature on grid lines.
+pub fn ladder_model(n: usize) -> Mesh {
+    let mut m = Mesh::default();
+    grid_box([1.0, 0.8, 0.6], [0.0; 3], n, &mut m);
+    // a square hole in the top face
+    let hole = |p: [f64; 3]| {
+        p[2] > 0.6 - 1e-9 && (0.2..=0.4).contains(&p[0]) && (0.2..=0.4).contains(&p[1])
+    };
+    m.faces.retain(|f| {
+        let c = [0, 1, 2].map(|k| f.iter().map(|&v| m.vertices[v as usize][k]).sum::<f64>() / 3.0);
+        !hole(c)
+    });
+    // a seam: the faces past x = 0.5 on their own vertices, moved 1e-4
+    // along x (a model exported as two pieces)
+    let n0 = m.vertices.len();
+    let mut copy = vec![u32::MAX; n0];
+    for f in m.faces.iter_mut() {
+        let cx: f64 = f.iter().map(|&v| m.vertices[v as usize][0]).sum::<f64>() / 3.0;
+        if cx > 0.5 {
+            for v in f.iter_mut() {
+                let i = *v as usize;
+                if copy[i] == u32::MAX {
+                    copy[i] = m.vertices.len() as u32;
+                    let p = m.vertices[i];
+                    m.vertices.push([p[0] + 1e-4, p[1], p[2]]);
+                }
+                *v = copy[i];
+            }
+        }
+    }
+    // a bead: a small box touching the big one's top corner at x = 0 with
+    // its own corner (the loader welds the two into a non-manifold vertex)
+    grid_box([0.2, 0.2, 0.2], [-0.2, -0.2, 0.6], n, &mut m);
+    m
 }
 
 #[cfg(test)]

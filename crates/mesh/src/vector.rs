@@ -56,6 +56,25 @@ pub fn triangle_area(a: Vec3, b: Vec3, c: Vec3) -> f64 {
     0.5 * norm(cross(sub(b, a), sub(c, a)))
 }
 
+/// A triangle is degenerate when twice its area is below this fraction of
+/// its longest squared edge: its cotangents are then rounding noise
+/// (|cot| ~ 1/eps), so the Laplacian gives it no weight and no area
+/// (`heatseek_spectral::geometry`), and the working resolution drops it.
+pub const DEGENERATE_REL: f64 = 1e-14;
+
+/// Whether triangle (a, b, c) has no area up to rounding (see
+/// [`DEGENERATE_REL`]; non-finite coordinates count as degenerate).
+pub fn is_degenerate(a: Vec3, b: Vec3, c: Vec3) -> bool {
+    let e1 = sub(a, c);
+    let e2 = sub(b, a);
+    let e0 = sub(c, b);
+    let dbl = norm(cross(e1, e2));
+    let lmax = dot(e0, e0).max(dot(e1, e1)).max(dot(e2, e2));
+    // (a NaN anywhere makes the comparison false: degenerate)
+    let has_area = dbl > DEGENERATE_REL * lmax;
+    !has_area || !dbl.is_finite()
+}
+
 /// The smallest box holding `vertices` (#V by 3): (lower, upper) corners;
 /// `None` when there are none.
 pub fn bounding_box(vertices: &[Vec3]) -> Option<(Vec3, Vec3)> {

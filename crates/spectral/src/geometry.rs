@@ -29,10 +29,11 @@ pub struct ClampCounts {
     pub clamped_cotangents: usize,
 }
 
-/// A face is degenerate when twice its area is below this fraction of its
-/// longest squared edge: then the cotangents are pure rounding noise
-/// (|cot| ~ 1/eps) and would make L numerically meaningless.
-const DEGENERATE_REL: f64 = 1e-14;
+// A face is degenerate when twice its area is below DEGENERATE_REL of its
+// longest squared edge: then the cotangents are pure rounding noise
+// (|cot| ~ 1/eps) and would make L numerically meaningless. The working
+// resolution drops such faces by the same rule.
+use heatseek_mesh::vector::DEGENERATE_REL;
 
 /// Limits |cot| to `cot_max` by scaling all three cotangents of the
 /// triangle by the same factor. Clamping each corner on its own would break

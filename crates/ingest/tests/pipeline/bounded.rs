@@ -460,14 +460,16 @@ fn a_scene_of_many_separate_identical_parts_is_verified() {
     assert_eq!(p.resolution.components_after, 300, "{:?}", p.resolution);
     assert!(p.spectrum_info.verified, "{:?}", p.spectrum_info);
     let ev = &p.spectrum.eigenvalues;
-    // Shape DNA's 100 after one zero per part
-    assert_eq!(ev.len(), 100 + 300 + 1);
-    let zeros = ev
-        .iter()
-        .filter(|l| l.abs() < 1e-9 * ev[ev.len() - 1])
-        .count();
+    // Shape DNA's 100 after one zero per part asked for 400 pairs; the cut
+    // at 400 falls inside the 900 copies of λ1, which are kept whole (so
+    // that no icosahedron's signature lacks its λ1)
+    assert_eq!(ev.len(), 300 + 900, "the cluster of λ1 was cut");
+    let top = ev[ev.len() - 1];
+    let zeros = ev.iter().filter(|l| l.abs() < 1e-9 * top).count();
     assert_eq!(zeros, 300);
-    assert!(ev[300] > 1e-3 * ev[ev.len() - 1]);
+    assert!(ev[300] > 1e-3 * top);
+    let spread = (ev[1199] - ev[300]) / ev[300];
+    assert!(spread < 1e-9, "λ1's copies differ by {spread:e}");
 }
 
 /// `m` through the pipeline with the test parameters as `adjust` leaves

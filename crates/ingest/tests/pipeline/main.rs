@@ -8,4 +8,6 @@
 mod common;
 
 mod bounded;
+mod everyday;
 mod library;
+mod resolution;

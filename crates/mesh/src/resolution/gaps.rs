@@ -17,7 +17,10 @@ use crate::Mesh;
 ///
 /// Only boundary vertices take part and only across components: a slit or
 /// a small hole inside one surface stays as it is, and no interior detail
-/// finer than the tolerance is touched.
+/// finer than the tolerance is touched. A vertex is welded to the nearest
+/// boundary vertex of each other component within the tolerance that has
+/// it as its own nearest there, so a seam finer than the tolerance is
+/// welded vertex to vertex, not into one point.
 pub fn close_gaps(mesh: &Mesh, tolerance: f64) -> (Mesh, usize) {
     let (label, _) = connected_components(mesh.vertices.len(), &mesh.faces);
     close_gaps_between(mesh, tolerance, &label, &[])
@@ -75,8 +78,16 @@ pub(crate) fn close_gaps_between(
             grid.insert(mesh.vertices[v], v as u32);
         }
     }
-    let mut sets = UnionFind::new(n);
+    // Each boundary vertex is welded to the nearest boundary vertex of each
+    // other part within the tolerance, where that vertex sees it as its
+    // nearest in return (mutual nearest neighbours per pair of parts). A
+    // union of every pair within the tolerance chained along a seam once the
+    // mesh was finer than the tolerance (a box of 1.9M vertices cut in two:
+    // each vertex within reach of three of the other side, the whole seam
+    // welded into one vertex and a hole torn there).
     let tol2 = tol * tol;
+    let mut nearest: std::collections::HashMap<(u32, u32), (f64, u32)> =
+        std::collections::HashMap::new();
     for v in 0..n {
         if !on_boundary[v] {
             continue;
@@ -84,14 +95,31 @@ pub(crate) fn close_gaps_between(
         let p = mesh.vertices[v];
         for w in grid.near(p) {
             let w = w as usize;
-            if w > v
-                && label[w] != label[v]
-                && origin(w) != origin(v)
-                && dist2(p, mesh.vertices[w]) <= tol2
-            {
-                sets.union(v as u32, w as u32);
+            if label[w] == label[v] || origin(w) == origin(v) {
+                continue;
+            }
+            let d = dist2(p, mesh.vertices[w]);
+            if !(d <= tol2) {
+                continue;
+            }
+            let e = nearest.entry((v as u32, label[w])).or_insert((d, w as u32));
+            if d < e.0 || (d == e.0 && (w as u32) < e.1) {
+                *e = (d, w as u32);
             }
         }
+    }
+    let mut sets = UnionFind::new(n);
+    let mut pairs: Vec<(u32, u32)> = nearest
+        .iter()
+        .filter(|(&(v, _), &(_, w))| {
+            v < w && nearest.get(&(w, label[v as usize])).map(|x| x.1) == Some(v)
+        })
+        .map(|(&(v, _), &(_, w))| (v, w))
+        .collect();
+    // (the map's order is not the mesh's: unions in a fixed order)
+    pairs.sort_unstable();
+    for (v, w) in pairs {
+        sets.union(v, w);
     }
     let mut welded = 0;
     let mut faces = Vec::with_capacity(mesh.faces.len());

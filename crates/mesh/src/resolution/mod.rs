@@ -5,6 +5,10 @@
 //! Laplacian is built every mesh is brought into a vertex band
 //! [`ResolutionOptions::min_vertices`, `max_vertices`]:
 //!
+//! 0. a mesh of more than [`CLUSTER_ABOVE`] × the band is first
+//!    **clustered** to [`CLUSTER_TO`] × the band ([`simplify`]'s vertex
+//!    clustering); every step below then treats it as any other mesh;
+//!    faces of no area are **dropped** ([`drop_degenerate`]);
 //! 1. **split** at non-manifold vertices and edges
 //!    ([`crate::nonmanifold::split_nonmanifold`], with `split_nonmanifold`),
 //!    so that sheets touching in a point or along an edge of three or more
@@ -26,7 +30,8 @@
 //! 5. **refined** below it ([`refine`]): conforming red–green splits of
 //!    every edge longer than the edge length of a uniform mesh of
 //!    `min_vertices` vertices, so an 8-vertex cube gets a meaningful
-//!    spectrum and its flat faces stay flat;
+//!    spectrum and its flat faces stay flat (also after a clustering that
+//!    left fewer than `min_vertices`);
 //! 6. **bridged** ([`bridge_parts`]): parts still separate and close to
 //!    each other are joined by two triangles.
 //!
@@ -42,6 +47,7 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 mod bridge;
+mod degenerate;
 mod gaps;
 mod grid;
 mod groups;
@@ -52,6 +58,7 @@ mod simplify;
 mod tests;
 
 pub use bridge::bridge_parts;
+pub use degenerate::drop_degenerate;
 pub use gaps::close_gaps;
 pub use pose::{canonical_pose, Frame};
 pub use refine::refine;
@@ -62,6 +69,7 @@ use crate::vector::det3;
 use crate::Mesh;
 use gaps::close_gaps_between;
 use pose::{canonical_frame, canonical_order};
+use simplify::{cluster_coarse, clustered_then, collapse};
 
 /// `[pipeline.resolution]`: the vertex band of the spectral stage.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -83,13 +91,14 @@ pub struct ResolutionOptions {
     /// car's wheels and body, a handle that touches its mug).
     pub bridge_gap: f64,
     /// Split the mesh at non-manifold vertices and edges before anything
-    /// else, so that faces stay joined only across manifold edges (not on
-    /// meshes simplified by vertex clustering, which rejoins what it
-    /// likes).
+    /// else, so that faces stay joined only across manifold edges (after
+    /// the clustering of a very large mesh, which can join what it likes).
     pub split_nonmanifold: bool,
     /// After gap closing, boundary loops of at most this × √(area of
     /// their part) are capped ([`crate::holes::fill_holes`]; 0: never), so
-    /// that holes do not describe the shape; longer borders stay open.
+    /// that holes do not describe the shape, unless the surface along them
+    /// stands away from the cap (the rim of a cup, a vase, a bowl); longer
+    /// borders stay open.
     pub fill_holes: f64,
 }
 
@@ -117,6 +126,9 @@ pub struct ResolutionReport {
     pub components_after: usize,
     /// Vertices welded into another by gap closing.
     pub gap_vertices_welded: usize,
+    /// Faces of no area dropped ([`drop_degenerate`]).
+    #[serde(default)]
+    pub degenerate_faces_dropped: usize,
     /// With "+bridged" appended when separate parts were joined by bridge
     /// triangles ([`ResolutionOptions::bridge_gap`]; `components_after`
     /// counts the parts after that):
@@ -125,7 +137,8 @@ pub struct ResolutionReport {
     /// were capped ([`ResolutionOptions::fill_holes`]):
     /// "none", "simplified", "simplified_clustered" (vertex clustering to
     /// [`CLUSTER_TO`] × the band's top, then edge collapse), "simplified_sloppy"
-    /// (vertex clustering only) or "refined".
+    /// (vertex clustering only) or "refined", with "+refined" appended when
+    /// a simplification left fewer than `min_vertices`.
     pub action: String,
     pub ms: f64,
 }
@@ -138,6 +151,61 @@ pub fn working_mesh(mesh: &Mesh, opts: &ResolutionOptions) -> (Mesh, ResolutionR
     working_mesh_of(mesh, opts, None)
 }
 
+/// Steps 1–3 of [`working_mesh`]: the split at non-manifold vertices and
+/// edges, gap closing and hole capping, on a mesh whose faces of no area
+/// are gone (`degenerate` of them). Returns the repaired mesh, the number
+/// of vertex copies the split made and the number of holes capped; sets
+/// `report.components_before` and `report.gap_vertices_welded`.
+fn repair(
+    input: &Mesh,
+    mesh: Mesh,
+    opts: &ResolutionOptions,
+    components: Option<usize>,
+    degenerate: usize,
+    report: &mut ResolutionReport,
+) -> (Mesh, usize, usize) {
+    // copies are appended and faces keep their order, so a canonical input
+    // stays a deterministic one
+    let (mesh, copies) = if opts.split_nonmanifold {
+        crate::nonmanifold::split_nonmanifold(mesh)
+    } else {
+        (mesh, Vec::new())
+    };
+    let split = copies.len();
+    // the labels are only needed to close gaps between several components
+    let unchanged = split == 0 && degenerate == 0;
+    let (labels, components_split) = if components == Some(1) && unchanged {
+        (Vec::new(), 1)
+    } else {
+        connected_components(mesh.vertices.len(), &mesh.faces)
+    };
+    // the report counts the input's components, which the steps above can
+    // change
+    report.components_before = match components {
+        _ if unchanged => components_split,
+        Some(c) => c,
+        None => connected_components(input.vertices.len(), &input.faces).1,
+    };
+    let mut work = if opts.gap_tolerance > 0.0 && components_split > 1 {
+        // copies of one vertex stay apart: welding them back would undo
+        // the split (a few faces between adjacent welded vertices can come
+        // off as a part of their own)
+        let (m, welded) = close_gaps_between(&mesh, opts.gap_tolerance, &labels, &copies);
+        report.gap_vertices_welded = welded;
+        // welded faces point at their representatives: sort them again
+        canonical_order(m)
+    } else {
+        mesh
+    };
+    let mut holes = 0;
+    if opts.fill_holes > 0.0 {
+        let (m, filled) = crate::holes::fill_holes(work, opts.fill_holes);
+        work = m;
+        holes = filled;
+    }
+    (work, split, holes)
+}
+
 /// [`working_mesh`] of a mesh whose number of connected components is
 /// already known (the loader's statistics count them): a single component
 /// needs no labelling (0.3 s of a 5M-vertex model).
@@ -147,73 +215,68 @@ pub fn working_mesh_of(
     components: Option<usize>,
 ) -> (Mesh, ResolutionReport) {
     let t = Instant::now();
-    // a mesh that will be clustered first is put in canonical order only
-    // after clustering (`simplify`): sorting millions of vertices and faces
-    // took a fifth of the working resolution of a 5M-vertex model
+    // A mesh of more than CLUSTER_ABOVE × the band is repaired (split,
+    // gaps, holes) as it came, then clustered to CLUSTER_TO × the band and
+    // put in canonical order only after that (sorting millions of vertices
+    // and faces took a fifth of the working resolution of a 5M-vertex
+    // model); repairing the clustered mesh instead cut the clustering's own
+    // folds apart (a box of 239k vertices came out as 293 sheets whose
+    // borders blocked the collapse). So the same scan at 100k and at 200k
+    // vertices gets the same split, gaps and holes, and then an edge
+    // collapse.
     let clustered =
         opts.max_vertices > 0 && mesh.vertices.len() > CLUSTER_ABOVE * opts.max_vertices;
     let (canonical, frame) = canonical_frame(mesh, !clustered);
-    // copies are appended and faces keep their order, so a canonical input
-    // stays a deterministic one
-    let (canonical, copies) = if opts.split_nonmanifold && !clustered {
-        crate::nonmanifold::split_nonmanifold(canonical)
-    } else {
-        (canonical, Vec::new())
-    };
-    let split = copies.len();
-    // the labels are only needed to close gaps between several components
-    let (labels, components_split) = if components == Some(1) && split == 0 {
-        (Vec::new(), 1)
-    } else {
-        connected_components(canonical.vertices.len(), &canonical.faces)
-    };
-    // the report counts the input's components, which a split can raise
-    let components_before = match components {
-        _ if split == 0 => components_split,
-        Some(c) => c,
-        None => connected_components(mesh.vertices.len(), &mesh.faces).1,
-    };
+    let (canonical, degenerate) = drop_degenerate(canonical);
     let mut report = ResolutionReport {
         vertices_before: mesh.vertices.len(),
         faces_before: mesh.faces.len(),
-        components_before,
         action: "none".into(),
         ..Default::default()
     };
-    let mut work = if opts.gap_tolerance > 0.0 && components_split > 1 {
-        // copies of one vertex stay apart: welding them back would undo
-        // the split (a few faces between adjacent welded vertices can come
-        // off as a part of their own)
-        let (m, welded) = close_gaps_between(&canonical, opts.gap_tolerance, &labels, &copies);
-        report.gap_vertices_welded = welded;
-        // welded faces point at their representatives: sort them again
-        if clustered {
-            m
-        } else {
-            canonical_order(m)
+    let (repaired, split, holes) =
+        repair(mesh, canonical, opts, components, degenerate, &mut report);
+    let (mut work, coarse, early) = if clustered {
+        match cluster_coarse(&repaired, opts.max_vertices) {
+            Some(m) => {
+                // faces the clustering left without area
+                let (m, d) = drop_degenerate(canonical_order(m));
+                (m, true, d)
+            }
+            None => (canonical_order(repaired), false, 0),
         }
     } else {
-        canonical
+        (repaired, false, 0)
     };
-    let mut holes = 0;
-    if opts.fill_holes > 0.0 && !clustered {
-        let (m, filled) = crate::holes::fill_holes(work, opts.fill_holes);
-        work = m;
-        holes = filled;
-    }
-    // gap closing can take a mesh back under the clustering threshold;
-    // `simplify` then collapses it directly, and it needs the order
-    if clustered && work.vertices.len() <= CLUSTER_ABOVE * opts.max_vertices {
-        work = canonical_order(work);
-    }
+    let degenerate = degenerate + early;
     let n = work.vertices.len();
-    if opts.max_vertices > 0 && n > opts.max_vertices {
-        let (m, how) = simplify(&work, opts.max_vertices);
+    let mut how = if opts.max_vertices > 0 && n > opts.max_vertices {
+        let (m, how) = collapse(&work, opts.max_vertices);
         work = m;
-        report.action = how.as_str().into();
-    } else if opts.min_vertices > 0 && n < opts.min_vertices {
+        how
+    } else {
+        Simplified::Unchanged
+    };
+    if coarse {
+        how = clustered_then(how);
+    }
+    // (clustering joins what shares a cell, split sheets included; it is
+    // not split again: on a soup of small sheets, as the models that need
+    // clustering here are, that gave twice the band's vertices)
+    report.action = how.as_str().into();
+    // faces welding or clustering left without area
+    let (m, late) = drop_degenerate(work);
+    work = m;
+    report.degenerate_faces_dropped = degenerate + late;
+    // below the band (as it came, or as clustering left a model of
+    // many small sheets): refined up to it
+    if opts.min_vertices > 0 && work.vertices.len() < opts.min_vertices {
         work = refine(&work, opts.min_vertices);
-        report.action = "refined".into();
+        if how == Simplified::Unchanged {
+            report.action = "refined".into();
+        } else {
+            report.action.push_str("+refined");
+        }
     }
     if split > 0 {
         report.action.push_str("+split");

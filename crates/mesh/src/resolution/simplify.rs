@@ -54,42 +54,54 @@ pub const CLUSTER_ABOVE: usize = 32;
 pub const CLUSTER_TO: usize = 16;
 
 /// Simplifies to at most `max_vertices` vertices (about). Returns the mesh
-/// and how it was done.
+/// and how it was done: above [`CLUSTER_ABOVE`] × the target a
+/// [`cluster_coarse`] pass first, then [`collapse`].
 ///
 /// Quadric-error edge collapse keeps the original positions of the vertices
 /// it keeps (f64, untouched); meshoptimizer sees them as f32 relative to the
 /// bounding-box centre, so models far from the origin lose nothing. Vertex
 /// clustering (meshoptimizer's sloppy simplifier) also keeps original
-/// vertices, one per cell.
+/// vertices, one per cell. The working resolution calls the two passes
+/// itself, with the split, the gaps and the holes between them.
 pub fn simplify(mesh: &Mesh, max_vertices: usize) -> (Mesh, Simplified) {
     let n = mesh.vertices.len();
     if n <= max_vertices || mesh.faces.is_empty() {
         return (mesh.clone(), Simplified::Unchanged);
     }
     if n > CLUSTER_ABOVE * max_vertices {
-        let positions = grouped_f32_positions(&mesh.vertices, false);
-        let indices: &[u32] = mesh.faces.as_flattened();
-        let faces_per_vertex = mesh.faces.len() as f64 / n as f64;
-        // meshoptimizer's asserts (whole triangles, indices in range,
-        // target ≤ count) hold by construction
-        let target = ((faces_per_vertex * (CLUSTER_TO * max_vertices) as f64) as usize * 3)
-            .clamp(12, indices.len());
-        let clustered =
-            meshopt::simplify_sloppy_decoder(indices, &positions, target, f32::MAX, None);
-        let faces = distinct_faces(&clustered);
-        if faces.len() >= 4 {
-            // the coarse mesh in canonical order (the working mesh's
-            // caller skipped it on the full one), then collapsed
-            let coarse = canonical_order(compact(&mesh.vertices, faces));
-            let (m, how) = collapse(&coarse, max_vertices);
-            let how = match how {
-                Simplified::Collapsed | Simplified::Unchanged => Simplified::ClusteredThenCollapsed,
-                other => other,
-            };
-            return (m, how);
+        if let Some(coarse) = cluster_coarse(mesh, max_vertices) {
+            let (m, how) = collapse(&canonical_order(coarse), max_vertices);
+            return (m, clustered_then(how));
         }
     }
     collapse(mesh, max_vertices)
+}
+
+/// How a mesh that was first clustered ([`cluster_coarse`]) and then
+/// brought into the band was simplified.
+pub(crate) fn clustered_then(how: Simplified) -> Simplified {
+    match how {
+        Simplified::Collapsed | Simplified::Unchanged => Simplified::ClusteredThenCollapsed,
+        other => other,
+    }
+}
+
+/// Vertex clustering of a mesh of more than [`CLUSTER_ABOVE`] × the target
+/// to about [`CLUSTER_TO`] × the target (cells in the mesh's own frame;
+/// original vertices, one per cell). `None` when clustering leaves fewer
+/// than 4 faces. Not in canonical order.
+pub(crate) fn cluster_coarse(mesh: &Mesh, max_vertices: usize) -> Option<Mesh> {
+    let n = mesh.vertices.len();
+    let positions = grouped_f32_positions(&mesh.vertices, false);
+    let indices: &[u32] = mesh.faces.as_flattened();
+    let faces_per_vertex = mesh.faces.len() as f64 / n.max(1) as f64;
+    // meshoptimizer's asserts (whole triangles, indices in range, target ≤
+    // count) hold by construction
+    let target = ((faces_per_vertex * (CLUSTER_TO * max_vertices) as f64) as usize * 3)
+        .clamp(12, indices.len());
+    let clustered = meshopt::simplify_sloppy_decoder(indices, &positions, target, f32::MAX, None);
+    let faces = distinct_faces(&clustered);
+    (faces.len() >= 4).then(|| compact(&mesh.vertices, faces))
 }
 
 /// Positions as meshoptimizer reads them: f32, relative to the bounding
@@ -187,39 +199,94 @@ pub(crate) fn collapse(mesh: &Mesh, max_vertices: usize) -> (Mesh, Simplified) {
     let positions = f32_positions(&mesh.vertices);
     let indices: &[u32] = mesh.faces.as_flattened();
     let faces_per_vertex = mesh.faces.len() as f64 / n as f64;
-    let mut how = Simplified::Collapsed;
     // a closed surface of V vertices has 2V − 4 + 4·genus faces: asking
     // for faces_per_vertex × max_vertices would leave it a vertex or two
     // over the band and cost a second simplification (half the time of a
     // closed mesh's working resolution); eight faces fewer keep it inside
-    let mut target_faces = ((faces_per_vertex * max_vertices as f64) as usize).saturating_sub(8);
+    let first_target = ((faces_per_vertex * max_vertices as f64) as usize).saturating_sub(8);
+    let mut target_faces = first_target;
     let mut out = mesh.clone();
-    for attempt in 0..4 {
+    for _attempt in 0..3 {
         let target = (3 * target_faces.max(4)).min(indices.len());
-        let result = if attempt < 3 {
-            meshopt::simplify_decoder(
-                indices,
-                &positions,
-                target,
-                f32::MAX,
-                meshopt::SimplifyOptions::Regularize,
-                None,
-            )
-        } else {
-            how = Simplified::Sloppy;
-            meshopt::simplify_sloppy_decoder(indices, &positions, target, f32::MAX, None)
-        };
+        let result = meshopt::simplify_decoder(
+            indices,
+            &positions,
+            target,
+            f32::MAX,
+            meshopt::SimplifyOptions::Regularize,
+            None,
+        );
         let faces = distinct_faces(&result);
         if faces.is_empty() {
             break;
         }
+        let before = out.vertices.len();
         out = compact(&mesh.vertices, faces);
         if out.vertices.len() <= max_vertices {
-            return (out, how);
+            return (out, Simplified::Collapsed);
         }
-        // collapses blocked by topology: ask for fewer faces
+        // Collapses blocked by topology: ask for fewer faces, unless the
+        // last ask took almost nothing off. A model of many small open
+        // sheets (a CAD soup split at its non-manifold edges: 1,677 sheets
+        // of 9 faces in a bus) keeps every sheet's border; shrinking the
+        // target there only shrank what clustering was asked for next
+        // (a bus of 5,976 vertices came out with 27).
+        if out.vertices.len() as f64 > BLOCKED * before as f64 {
+            break;
+        }
         target_faces =
             (target_faces as f64 * max_vertices as f64 / out.vertices.len() as f64 * 0.95) as usize;
     }
-    (out, how)
+    match cluster_to(mesh, &positions, max_vertices, first_target) {
+        Some(m) => (m, Simplified::Sloppy),
+        None => (out, Simplified::Collapsed),
+    }
+}
+
+/// A round of edge collapse that keeps more than this share of the
+/// vertices it was given is blocked (see [`collapse`]).
+const BLOCKED: f64 = 0.95;
+
+/// Vertex clustering (meshoptimizer's sloppy simplifier) to the largest
+/// vertex count it reaches at or below `max_vertices`: its cells are asked
+/// for faces, and a clustered mesh has fewer vertices per face than the
+/// input (2.6 faces per vertex on the bus above), so the target is
+/// searched (up to six calls, each linear in the input). `None` when no
+/// target gives a mesh of at least 4 faces within the band.
+fn cluster_to(
+    mesh: &Mesh,
+    positions: &[[f32; 3]],
+    max_vertices: usize,
+    first_target: usize,
+) -> Option<Mesh> {
+    let indices: &[u32] = mesh.faces.as_flattened();
+    let mut target_faces = first_target.max(4);
+    let mut best: Option<Mesh> = None;
+    for _ in 0..6 {
+        let target = (3 * target_faces).min(indices.len());
+        let result = meshopt::simplify_sloppy_decoder(indices, positions, target, f32::MAX, None);
+        let faces = distinct_faces(&result);
+        if faces.len() < 4 {
+            target_faces *= 2;
+            continue;
+        }
+        let m = compact(&mesh.vertices, faces);
+        let v = m.vertices.len();
+        if v <= max_vertices {
+            let better = best.as_ref().is_none_or(|b| v > b.vertices.len());
+            if better {
+                best = Some(m);
+            }
+            if v as f64 >= 0.8 * max_vertices as f64 || target >= indices.len() {
+                break;
+            }
+        }
+        // scale the ask by how far the count is from the band's top
+        let next = (target_faces as f64 * max_vertices as f64 / v.max(1) as f64 * 0.97) as usize;
+        if next == target_faces {
+            break;
+        }
+        target_faces = next.max(4);
+    }
+    best
 }

@@ -107,11 +107,14 @@ fn a_very_dense_sphere_is_clustered_first_then_collapsed() {
     // 40,962 vertices against a band top of 1000: over CLUSTER_ABOVE ×
     let s = shapes::icosphere(1.0, 6);
     let opts = ResolutionOptions {
+        min_vertices: 500,
         max_vertices: 1000,
         ..Default::default()
     };
     let (w, r) = working_mesh(&s, &opts);
-    assert_eq!(r.action, "simplified_clustered");
+    // (the clustered mesh is split where clustering pinched it, like any)
+    assert!(r.action.starts_with("simplified_clustered"), "{}", r.action);
+    assert!(!r.action.contains("refined"), "{}", r.action);
     assert!(
         w.vertices.len() <= 1000 && w.vertices.len() > 600,
         "{}",
@@ -374,4 +377,28 @@ fn a_moved_rescaled_renumbered_copy_gets_the_same_working_mesh() {
                 .all(|p| original.contains(&p.map(|x| (x * 1e6).round() as i64))));
         }
     }
+}
+
+#[test]
+fn a_seam_finer_than_the_gap_tolerance_is_welded_vertex_to_vertex() {
+    // two strips side by side 1e-4 apart, 1,000 rows along the seam: the
+    // rows are 1e-3 apart, under the tolerance (1e-3 × a diagonal of 2.2),
+    // so every seam vertex has three of the other side within reach
+    let left = shapes::rectangle(1.0, 1.0, 4, 1000);
+    let mut right = shapes::rectangle(1.0, 1.0, 4, 1000);
+    for p in right.vertices.iter_mut() {
+        p[0] += 1.0 + 1e-4;
+    }
+    let mut m = left.clone();
+    let base = m.vertices.len() as u32;
+    m.vertices.extend(right.vertices);
+    m.faces
+        .extend(right.faces.iter().map(|f| f.map(|x| x + base)));
+    let (w, welded) = close_gaps(&m, 1e-3);
+    assert_eq!(welded, 1001, "each seam vertex welded to its twin only");
+    assert_eq!(w.faces.len(), m.faces.len(), "no face collapsed");
+    assert_eq!(
+        crate::topology::connected_components(w.vertices.len(), &w.faces).1,
+        1
+    );
 }

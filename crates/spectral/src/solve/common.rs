@@ -8,7 +8,7 @@ use faer::{Mat, MatMut, MatRef};
 use super::options::{EigenOptions, Shift};
 use crate::dense::sym_eig;
 use crate::error::SpectralError;
-use crate::factor::{par_of, Pencil, PARALLEL_MIN_UNKNOWNS};
+use crate::factor::{par_of, CholeskyFactor, Pencil, PARALLEL_MIN_UNKNOWNS};
 use crate::laplacian::LaplaceBeltrami;
 
 pub(crate) fn sigma_for(
@@ -203,6 +203,60 @@ pub(crate) fn rayleigh_ritz(
         lambda: vals,
         y: ynew,
     })
+}
+
+/// Every eigenpair of the pencil from the dense eigen-decomposition of the
+/// shift-inverted W = M^½ (L − σM)⁻¹ M^½, whose eigenvalues are
+/// θ = 1/(λ − σ).
+///
+/// Not of Ã = M^{-½} L M^{-½}: a dense symmetric eigensolver's error is
+/// eps·‖matrix‖ in absolute terms, for Ã eps·λ_max. On CAD meshes (needle
+/// triangles, vertex masses spread over seven orders of magnitude) λ_max
+/// is 1e10 or more times λ_1, and the low pairs, the ones the descriptors
+/// use, came back with residuals up to 0.9 (a bookset, a keyboard, an
+/// apartment block of the everyday-objects list). For W the error is
+/// eps·θ_max = eps/(λ_0 − σ): the low pairs are accurate relative to
+/// themselves. The top ones (θ within rounding of zero) are not, and are
+/// never asked for; a θ that rounding left at or below zero gives λ = ∞.
+///
+/// Inputs: the factor of L − σM, n masses' square roots, threads. Output:
+/// n pairs, λ ascending, y = M^½ φ Euclidean-orthonormal (n by n).
+pub(crate) fn dense_shift_invert(
+    chol: &CholeskyFactor<'_>,
+    sqrt_m: &[f64],
+    threads: usize,
+) -> Result<Found, SpectralError> {
+    let n = sqrt_m.len();
+    let sigma = chol.shift;
+    let eye = Mat::<f64>::identity(n, n);
+    let mut w = Mat::<f64>::zeros(n, n);
+    apply_shift_invert(eye.as_ref(), w.as_mut(), sqrt_m, |w| {
+        chol.solve_in_place(w, threads)
+    });
+    drop(eye);
+    for j in 0..n {
+        for i in 0..j {
+            let s = 0.5 * (w[(i, j)] + w[(j, i)]);
+            w[(i, j)] = s;
+            w[(j, i)] = s;
+        }
+    }
+    let (theta, u) = sym_eig(w.as_ref(), par_of(threads))?;
+    drop(w);
+    // θ descending is λ ascending
+    let lambda = (0..n)
+        .rev()
+        .map(|c| {
+            let th = theta[c];
+            if th > 0.0 {
+                sigma + 1.0 / th
+            } else {
+                f64::INFINITY
+            }
+        })
+        .collect();
+    let y = Mat::<f64>::from_fn(n, n, |r, c| u[(r, n - 1 - c)]);
+    Ok(Found { lambda, y })
 }
 
 /// `a · b` as a new matrix.

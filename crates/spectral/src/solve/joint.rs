@@ -7,11 +7,11 @@ use std::time::Instant;
 use faer::{Mat, MatMut, MatRef};
 
 use super::common::{
-    apply_shift_invert, auto_block, pick_tau, rayleigh_ritz, sigma_for, signed_and_padded, Found,
+    apply_shift_invert, auto_block, dense_shift_invert, pick_tau, rayleigh_ritz, sigma_for,
+    signed_and_padded, Found,
 };
 use super::options::{EigenCount, EigenOptions, Eigenbasis, Method, Shift, SolveReport};
 use super::slicing::solve_sliced;
-use crate::dense::sym_eig;
 use crate::error::SpectralError;
 use crate::factor::{par_of, Pencil};
 use crate::inertia::count_below;
@@ -127,29 +127,21 @@ pub(crate) fn solve_joint(
     let mut factor = None;
     if use_dense {
         rep.method = "dense";
+        // every pair, from the shift-inverted matrix (see
+        // `dense_shift_invert`: the plain M^{-½} L M^{-½} loses the low
+        // pairs on CAD meshes); the factor stays for the refinement below
+        let chol = pencil.cholesky(sigma, par)?;
         rep.factor_s = t.elapsed().as_secs_f64();
         let t = Instant::now();
-        // Ã = M^{-1/2} L M^{-1/2}, eigenvectors y = M^{1/2} φ
-        let a = pencil.lower.as_ref();
-        let cp = a.symbolic().col_ptr();
-        let ri = a.symbolic().row_idx();
-        let av = a.val();
-        let mut dense = Mat::<f64>::zeros(n, n);
-        for j in 0..n {
-            for p in cp[j]..cp[j + 1] {
-                let i = ri[p];
-                let v = av[p] / (sqrt_m[i] * sqrt_m[j]);
-                dense[(i, j)] = v;
-                dense[(j, i)] = v;
-            }
-        }
-        let (vals, u) = sym_eig(dense.as_ref(), par)?;
+        let all = dense_shift_invert(&chol, &sqrt_m, threads)?;
         let c = (k + guard).min(n);
         found = Found {
-            lambda: vals[..c].to_vec(),
-            y: u.as_ref().subcols(0, c).to_owned(),
+            lambda: all.lambda[..c].to_vec(),
+            y: all.y.as_ref().subcols(0, c).to_owned(),
         };
+        rep.solves += n;
         rep.solve_s = t.elapsed().as_secs_f64();
+        factor = Some(chol);
     } else if let Some(f) = {
         let slices = match opts.slices {
             // Automatic is one shift. Interior slices stalled: their

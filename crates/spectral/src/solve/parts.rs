@@ -8,7 +8,7 @@ use std::time::Instant;
 use faer::Mat;
 use heatseek_mesh::union_find::UnionFind;
 
-use super::common::{fit_threads, pick_tau, signed_and_padded};
+use super::common::{fit_threads, pick_tau, signed_and_padded, MIN_TAU_GAP};
 use super::joint::solve_joint;
 use super::options::{EigenCount, EigenOptions, Eigenbasis, Method, SolveReport};
 use crate::error::SpectralError;
@@ -217,9 +217,14 @@ pub(crate) fn solve_by_components(
     // pairs below `complete_below` are all the pencil's there
     let usable = pairs.iter().take_while(|p| p.0 < complete_below).count();
     let lambda: Vec<f64> = pairs[..usable].iter().map(|p| p.0).collect();
+    // the count returned: k, or the nearest real gap (a cluster of copies
+    // of one eigenvalue kept or dropped whole)
+    let Some(kept) = cluster_cut(&lambda, k, usable == n) else {
+        return Ok(None);
+    };
     let tv = Instant::now();
     let par = par_of(opts.threads.max(1));
-    match pick_tau(&lambda, k, guard) {
+    match pick_tau(&lambda, kept, guard) {
         // every part solved completely: the merged list is the spectrum
         _ if usable == n => {
             rep.tau = f64::INFINITY;
@@ -242,7 +247,8 @@ pub(crate) fn solve_by_components(
         }
         None => return Ok(None),
     }
-    // the k smallest, as columns of the whole problem
+    // the `kept` smallest, as columns of the whole problem
+    let k = kept;
     let mut phi = Mat::<f64>::zeros(n, k);
     for (col, &(_, c, j)) in pairs[..k].iter().enumerate() {
         let b = &parts[c].as_ref().expect("every component was solved").0;
@@ -274,6 +280,44 @@ pub(crate) fn solve_by_components(
     )))
 }
 
+/// Clusters kept at most to this many times the count asked for (beyond,
+/// they are dropped whole).
+pub(crate) const CLUSTER_KEEP: usize = 4;
+
+/// How many of the merged eigenvalues to return when `k` are asked for: the
+/// truncation is moved to a real gap (relative gap ≥ [`MIN_TAU_GAP`]), so
+/// that a cluster of copies of one eigenvalue is kept or dropped whole.
+///
+/// Identical parts have identical spectra up to rounding, and the merged
+/// list orders their copies of an eigenvalue by that rounding: cutting at
+/// exactly k kept, in a scene of 300 identical icosahedra, about 101 of
+/// the 900 copies of λ₁, so identical parts got different signatures
+/// depending on where they were in the file. The cluster that straddles k
+/// is kept whole when it ends within the computed list and within
+/// [`CLUSTER_KEEP`] × k, else dropped whole.
+///
+/// Inputs: the merged eigenvalues, ascending, complete below their last;
+/// `k`; whether they are the whole spectrum (its end is then a gap too).
+/// Output: the count, or `None` when neither a gap after nor one before k
+/// is there.
+pub(crate) fn cluster_cut(lambda: &[f64], k: usize, whole: bool) -> Option<usize> {
+    let c = lambda.len();
+    if k >= c {
+        return (k == c).then_some(c);
+    }
+    let real_gap = |g: usize| {
+        if g == c {
+            return whole;
+        }
+        let (lo, hi) = (lambda[g - 1], lambda[g]);
+        (hi - lo) >= MIN_TAU_GAP * hi.abs().max(lo.abs()).max(f64::MIN_POSITIVE)
+    };
+    let limit = (CLUSTER_KEEP * k).min(if whole { c } else { c - 1 });
+    (k.max(1)..=limit)
+        .find(|&g| real_gap(g))
+        .or_else(|| (1..k).rev().find(|&g| real_gap(g)))
+}
+
 /// A part's solve, as [`super::solve_eigen`] makes it for a problem of its
 /// own (a part is connected: it is not split again).
 fn solve_part(
@@ -284,4 +328,41 @@ fn solve_part(
     let (lower, diag, m) = sub.active_problem();
     let opts = fit_threads(m.len(), opts);
     solve_joint(sub, lower, diag, m, &opts, t_total)
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::solve::parts::cluster_cut;
+
+    #[test]
+    fn the_cut_moves_to_a_real_gap_keeping_or_dropping_a_cluster_whole() {
+        let l = [
+            0.0,
+            1.0,
+            1.0,
+            1.0 + 1e-12,
+            1.0,
+            1.0,
+            1.0,
+            1.0,
+            1.0,
+            1.0,
+            2.0,
+        ];
+        let mut l = l.to_vec();
+        l.sort_by(f64::total_cmp);
+        // k = 4 inside the cluster of 1s (indices 1..10): kept, ends at 10
+        assert_eq!(cluster_cut(&l, 4, false), Some(10));
+        // k = 2: the cluster ends past 4k = 8, dropped: cut after the 0
+        assert_eq!(cluster_cut(&l, 2, false), Some(1));
+        // k on a real gap stays where it is
+        assert_eq!(cluster_cut(&l, 1, false), Some(1));
+        assert_eq!(cluster_cut(&l, 10, false), Some(10));
+        // one value throughout: no gap unless the list is the whole spectrum
+        let same = vec![3.0; 6];
+        assert_eq!(cluster_cut(&same, 2, false), None);
+        assert_eq!(cluster_cut(&same, 2, true), Some(6));
+        // asked for more than there is
+        assert_eq!(cluster_cut(&l, 20, false), None);
+    }
 }

@@ -2,7 +2,7 @@
 //! and of the LDLᵀ inertia, intrinsic Delaunay, adaptive k, error cases.
 #![allow(clippy::needless_range_loop)] // index loops mirror the math
 
-use crate::common::{assert_basis, assert_quality, solve};
+use crate::common::{assert_basis, assert_quality, solve, solve_by};
 use crate::common::{icosphere, rectangle, torus, union};
 use heatseek_spectral::factor::Pencil;
 use heatseek_spectral::inertia::count_below;
@@ -136,26 +136,8 @@ fn krylov_matches_dense_and_inertia_matches_dense_counts() {
     jitter(&mut v, 0.01, 7);
     let lopts = LaplacianOptions::default();
     let k = 60;
-    let (lb, kr, rk) = solve(
-        &v,
-        &f,
-        &lopts,
-        k,
-        EigenOptions {
-            method: Method::Krylov,
-            ..Default::default()
-        },
-    );
-    let (_, de, rd) = solve(
-        &v,
-        &f,
-        &lopts,
-        k,
-        EigenOptions {
-            method: Method::Dense,
-            ..Default::default()
-        },
-    );
+    let (lb, kr, rk) = solve_by(&v, &f, &lopts, k, Method::Krylov);
+    let (_, de, rd) = solve_by(&v, &f, &lopts, k, Method::Dense);
     assert_eq!(rk.method, "krylov");
     assert_eq!(rd.method, "dense");
     assert_quality(&rk);
@@ -351,16 +333,7 @@ fn inertia_detects_and_recovers_missed_pairs() {
     );
     assert_quality(&r);
     assert!(r.recoveries >= 1, "expected a recovery, report {r:?}");
-    let (_, d, _) = solve(
-        &v,
-        &f,
-        &lopts,
-        k,
-        EigenOptions {
-            method: Method::Dense,
-            ..Default::default()
-        },
-    );
+    let (_, d, _) = solve_by(&v, &f, &lopts, k, Method::Dense);
     for i in 0..k {
         assert!(
             (b.eigenvalues[i] - d.eigenvalues[i]).abs() <= 1e-10 * d.eigenvalues[i].abs().max(1.0)
@@ -731,4 +704,108 @@ fn needle_triangles_are_verified_after_one_refinement() {
     let (_, r) = solve_eigen(&lb, &opts).unwrap();
     assert!(r.verified);
     assert_eq!(r.refinements, 0, "{r:?}");
+}
+
+/// The heat kernel signature Σ_j e^(−λ_j t) φ_j(x)² at vertex `x`.
+fn hks_at(b: &heatseek_spectral::Eigenbasis, x: usize, t: f64) -> f64 {
+    (0..b.eigenvalues.len())
+        .map(|j| (-b.eigenvalues[j] * t).exp() * b.eigenvectors[(x, j)].powi(2))
+        .sum()
+}
+
+#[test]
+fn identical_parts_get_identical_signatures_the_cluster_kept_whole() {
+    // 40 identical icosahedra of radius ½ (12 unknowns each, solved densely
+    // part by part) beside a unit sphere: 41 zero eigenvalues, the
+    // sphere's λ ≈ 2 (3 times) and 6 (5 times), then λ₁ of the icosahedra
+    // 120 times. k = 100 falls inside that cluster; a cut at exactly k
+    // kept copies of λ₁ for some icosahedra and not for others
+    let mut ico = icosphere(0);
+    ico.0
+        .iter_mut()
+        .for_each(|p| p.iter_mut().for_each(|x| *x *= 0.5));
+    let mut scene = icosphere(2);
+    for i in 0..40 {
+        scene = union(&scene, &ico, [3.0 + 1.5 * i as f64, 0.0, 0.0]);
+    }
+    let (_, b, r) = solve(
+        &scene.0,
+        &scene.1,
+        &LaplacianOptions::default(),
+        100,
+        EigenOptions::default(),
+    );
+    assert_eq!(r.method, "components");
+    assert_quality(&r);
+    assert_basis(&b);
+    let k = b.eigenvalues.len();
+    assert!(
+        k >= 169,
+        "the cluster straddling k = 100 is kept: {k} pairs"
+    );
+    let last = b.eigenvalues[k - 1];
+    assert!(
+        (b.eigenvalues[100] - last).abs() <= 1e-6 * last,
+        "the last pair is the cluster's"
+    );
+    // every icosahedron's first vertex (they follow the sphere's 162)
+    for t in [0.1, 1.0, 10.0] {
+        let h: Vec<f64> = (0..40).map(|i| hks_at(&b, 162 + 12 * i, t)).collect();
+        for (i, x) in h.iter().enumerate() {
+            assert!(
+                (x - h[0]).abs() <= 1e-9 * h[0].abs(),
+                "t = {t}: icosahedron {i} has HKS {x}, the first {}",
+                h[0]
+            );
+        }
+    }
+}
+
+#[test]
+fn needle_triangles_and_tiny_masses_are_solved_densely_to_the_tolerance() {
+    // A 14 × 14 plate (the dense solve) with strips of needle triangles
+    // 1e-9 wide: vertex masses over eight orders of magnitude, as on CAD
+    // exports. The eigen-decomposition of M^{-½} L M^{-½}
+    // gave the low pairs residuals of 1e-3 to 1e-1 on such CAD meshes;
+    // the shift-inverted one must pass the tolerance and agree with Krylov.
+    let (mut v, f) = rectangle(1.0, 1.0, 14, 14);
+    // the two columns (and rows) beside the middle one moved to within
+    // 1e-9 of it: its vertices keep only needle triangles around them
+    for d in 0..2 {
+        let mut xs: Vec<f64> = v.iter().map(|p| p[d]).collect();
+        xs.sort_by(f64::total_cmp);
+        xs.dedup_by(|a, b| (*a - *b).abs() < 1e-12);
+        let m = xs.len() / 2;
+        let (before, mid, after) = (xs[m - 1], xs[m], xs[m + 1]);
+        for p in v.iter_mut() {
+            if (p[d] - before).abs() < 1e-12 {
+                p[d] = mid - 1e-9;
+            } else if (p[d] - after).abs() < 1e-12 {
+                p[d] = mid + 1e-9;
+            }
+        }
+    }
+    let lopts = LaplacianOptions::default();
+    let lb = LaplaceBeltrami::assemble(&v, &f, &lopts).unwrap();
+    let (lo, hi) = lb
+        .mass
+        .iter()
+        .fold((f64::INFINITY, 0.0f64), |(a, b), &m| (a.min(m), b.max(m)));
+    assert!(hi / lo > 1e6, "mass ratio {:e}", hi / lo);
+    let k = 40;
+    let (_, d, rd) = solve_by(&v, &f, &lopts, k, Method::Dense);
+    assert_eq!(rd.method, "dense");
+    assert_quality(&rd);
+    assert_basis(&d);
+    let (_, kr, rk) = solve_by(&v, &f, &lopts, k, Method::Krylov);
+    assert_quality(&rk);
+    for i in 0..k {
+        assert!(
+            // (the zero eigenvalue is rounding of L's 1e9 weights: 1e-9)
+            (d.eigenvalues[i] - kr.eigenvalues[i]).abs() <= 1e-8 * kr.eigenvalues[i].abs().max(1.0),
+            "λ_{i}: dense {} against Krylov {}",
+            d.eigenvalues[i],
+            kr.eigenvalues[i]
+        );
+    }
 }

@@ -61,6 +61,26 @@ pub fn solve(
     (lb, b, r)
 }
 
+/// [`solve`] by `method`, the other options their defaults.
+pub fn solve_by(
+    v: &[[f64; 3]],
+    f: &[[u32; 3]],
+    lopts: &LaplacianOptions,
+    k: usize,
+    method: heatseek_spectral::Method,
+) -> (LaplaceBeltrami, Eigenbasis, SolveReport) {
+    solve(
+        v,
+        f,
+        lopts,
+        k,
+        EigenOptions {
+            method,
+            ..Default::default()
+        },
+    )
+}
+
 /// The acceptance checks every solve must pass.
 pub fn assert_quality(r: &SolveReport) {
     assert!(r.residual <= 1e-8, "residual {:e}", r.residual);
