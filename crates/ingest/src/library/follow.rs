@@ -138,8 +138,14 @@ impl Library {
     }
 
     fn note_stuck(&self, seq: u64, change: String, e: &LibraryError) {
+        let position = self.feed_position();
         let mut f = self.follower();
         f.apply_errors += 1;
+        // The stuck change exists: the lag counts it at once, not only
+        // after the next read of the feed's head (a /health between the
+        // two said "stuck" with a lag of 0).
+        f.lag.head = f.lag.head.max(seq);
+        f.lag.changes = f.lag.changes.max(seq.saturating_sub(position));
         match &mut f.stuck {
             Some(s) if s.seq == seq => {
                 s.attempts += 1;
