@@ -7,4 +7,5 @@
 mod common;
 
 mod analytic;
+mod needles;
 mod robustness;
