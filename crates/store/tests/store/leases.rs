@@ -3,6 +3,7 @@
 //! switch, and the change feed. Two `PgStore`s on one database stand for
 //! two processes (each holds its own leases).
 
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Duration;
 
 use heatseek_store::testdata::{encoding, record, summary, vocabulary};
@@ -325,20 +326,40 @@ fn a_follower_never_skips_a_change_committed_by_concurrent_writers() {
         .map(|_| PgStore::open(&url, StoreOptions::default()).unwrap())
         .collect();
     let follower = PgStore::open(&url, StoreOptions::default()).unwrap();
-    let done = std::sync::atomic::AtomicBool::new(false);
+    // The writers still running; each counts itself out when it ends, by
+    // a panic too, so that the reader always stops and a writer's failure
+    // is reported instead of leaving the reader polling for ever.
+    let running = AtomicUsize::new(writers.len());
+    struct Out<'a>(&'a AtomicUsize);
+    impl Drop for Out<'_> {
+        fn drop(&mut self) {
+            self.0.fetch_sub(1, Ordering::SeqCst);
+        }
+    }
     let (committed, seen) = std::thread::scope(|s| {
         let handles: Vec<_> = writers
             .iter()
             .enumerate()
             .map(|(w, store)| {
+                let out = Out(&running);
                 s.spawn(move || {
+                    let _out = out;
                     let mut shapes = Vec::new();
                     for i in 0..40 {
                         let name = format!("w{w}-{i}");
                         store
                             .enqueue_ingest(vec![upload(&name, name.as_bytes())])
                             .unwrap();
-                        let t = store.lease_task(LONG, 5).unwrap().task.expect("a task");
+                        // A lease may find nothing while another writer
+                        // holds the only row its snapshot sees (a task
+                        // enqueued since is not in it): ask again.
+                        let asked = std::time::Instant::now();
+                        let t = loop {
+                            if let Some(t) = store.lease_task(LONG, 5).unwrap().task {
+                                break t;
+                            }
+                            assert!(asked.elapsed() < LONG, "no task leased within {LONG:?}");
+                        };
                         let done = succeeded(t.clone());
                         store
                             .finish_ingest(&done, Some(&outcome(&done, None)))
@@ -352,7 +373,8 @@ fn a_follower_never_skips_a_change_committed_by_concurrent_writers() {
         let reader = s.spawn(|| {
             let (mut cursor, mut seen) = (0u64, Vec::new());
             loop {
-                let last_round = done.load(std::sync::atomic::Ordering::SeqCst);
+                // read after every writer has ended: the last round
+                let last_round = running.load(Ordering::SeqCst) == 0;
                 for c in follower.changes(cursor, 1000).unwrap() {
                     assert!(c.seq > cursor, "in order");
                     cursor = c.seq;
@@ -365,13 +387,13 @@ fn a_follower_never_skips_a_change_committed_by_concurrent_writers() {
                 }
             }
         });
+        let seen = reader.join();
         let mut committed: Vec<u64> = handles
             .into_iter()
             .flat_map(|h| h.join().unwrap())
             .collect();
-        done.store(true, std::sync::atomic::Ordering::SeqCst);
         committed.sort();
-        (committed, reader.join().unwrap())
+        (committed, seen.unwrap())
     });
     let mut sorted = seen.clone();
     sorted.sort();
