@@ -4,7 +4,11 @@
 //! heatseek bench store --data DIR [--json]          an existing store
 //! heatseek bench store --synthetic 100000 [--json]  a fresh store of synthetic shapes
 //! heatseek bench store --synthetic 100000 --store-url postgres://…   the same in an empty PostgreSQL database
+//! heatseek bench store --synthetic 1000000 --keep DIR [--write-only]  leave the store for `heatseek serve --data DIR`
 //! ```
+//! Synthetic shapes are drawn around clusters (about 25 a cluster, a
+//! benchmark class's size), so that neighbourhood radii and the index see
+//! the structure of a real library rather than uniform noise.
 //! Reports the encoded size of each shape's values (record, summary,
 //! encoding) as a distribution and by mesh size, the rate at which shapes are
 //! re-encoded from their summaries under a vocabulary (what a retrain does
@@ -41,6 +45,13 @@ pub struct StoreArgs {
     /// sled's files (record sizes, disk) are left out.
     #[arg(long, requires = "synthetic")]
     store_url: Option<String>,
+    /// With --synthetic: write the sled store into this (new) folder and
+    /// keep it, for `heatseek serve --data DIR`.
+    #[arg(long, requires = "synthetic", conflicts_with = "store_url")]
+    keep: Option<PathBuf>,
+    /// Write the synthetic store and stop (no measurements).
+    #[arg(long, requires = "synthetic")]
+    write_only: bool,
     /// Words of the synthetic vocabulary.
     #[arg(long, default_value_t = 48)]
     words: usize,
@@ -89,6 +100,9 @@ pub fn run(args: &StoreArgs) -> anyhow::Result<ExitCode> {
             "wrote {n} synthetic shapes into PostgreSQL in {:.1} s",
             t.elapsed().as_secs_f64()
         );
+        if args.write_only {
+            return Ok(ExitCode::SUCCESS);
+        }
         let mut report = serde_json::Map::new();
         return measure(args, &config, store, &mut report);
     }
@@ -96,8 +110,20 @@ pub fn run(args: &StoreArgs) -> anyhow::Result<ExitCode> {
     let path = match (&args.data, args.synthetic) {
         (Some(d), _) => d.clone(),
         (None, Some(n)) => {
-            tmp = tempfile::tempdir_in(".")?;
-            let p = tmp.path().join("store");
+            let p = match &args.keep {
+                Some(dir) => {
+                    anyhow::ensure!(
+                        !dir.exists() || std::fs::read_dir(dir)?.next().is_none(),
+                        "--keep {}: give a new or empty folder",
+                        dir.display()
+                    );
+                    dir.clone()
+                }
+                None => {
+                    tmp = tempfile::tempdir_in(".")?;
+                    tmp.path().join("store")
+                }
+            };
             let t = Instant::now();
             let store = SledStore::open(&p, config.store.clone())?;
             synthesize(
@@ -113,6 +139,9 @@ pub fn run(args: &StoreArgs) -> anyhow::Result<ExitCode> {
                 "wrote {n} synthetic shapes in {:.1} s",
                 t.elapsed().as_secs_f64()
             );
+            if args.write_only {
+                return Ok(ExitCode::SUCCESS);
+            }
             p
         }
         (None, None) => anyhow::bail!("give --data DIR or --synthetic N"),
@@ -426,9 +455,24 @@ fn synthesize(
         eigenvalues: vec![0.0],
         spectral: vec![1.0],
     };
-    let packed = words * (words + 1) / 2;
+    // Clusters of about 25 shapes (a benchmark class): a centre bag with a
+    // few dominant words and a centre spectrum; each member varies around
+    // its centre. SS-BoF entries follow the centre's word pairs.
+    let members = 25;
+    let clusters = n.div_ceil(members).max(1);
+    let dna = config.pipeline.shape_dna;
+    let bof_centres: Vec<f32> = (0..clusters * words)
+        .map(|_| (unit(&mut rng) as f32).powi(3))
+        .collect();
+    let dna_centres: Vec<f32> = (0..clusters)
+        .flat_map(|_| {
+            let stretch = 1.0 + 0.3 * unit(&mut rng) as f32;
+            (0..dna).map(move |i| (i + 1) as f32 * stretch)
+        })
+        .collect();
     let mut batch = Vec::with_capacity(1000);
     for id in 1..=n as u64 {
+        let c = (id as usize - 1) % clusters;
         let record = ShapeRecord {
             id,
             name: format!("synthetic-{id:06}"),
@@ -460,14 +504,22 @@ fn synthesize(
                 residual: 1e-12,
                 verified: true,
             },
-            shape_dna: (0..config.pipeline.shape_dna)
-                .map(|i| i as f32 + unit(&mut rng) as f32)
+            shape_dna: dna_centres[c * dna..(c + 1) * dna]
+                .iter()
+                .map(|&x| x * (1.0 + 0.02 * rng.uniform_pm1() as f32))
                 .collect(),
         };
-        let encoding = Encoding {
-            bof: (0..words).map(|_| unit(&mut rng) as f32).collect(),
-            ssbof: (0..packed).map(|_| unit(&mut rng) as f32).collect(),
-        };
+        let bof: Vec<f32> = bof_centres[c * words..(c + 1) * words]
+            .iter()
+            .map(|&x| x * (0.35 * rng.uniform_pm1() as f32).exp())
+            .collect();
+        let mut ssbof = Vec::with_capacity(words * (words + 1) / 2);
+        for i in 0..words {
+            for j in i..words {
+                ssbof.push((bof[i] * bof[j]).sqrt() * (1.0 + 0.2 * rng.uniform_pm1() as f32));
+            }
+        }
+        let encoding = Encoding { bof, ssbof };
         let summary = if id <= 500 {
             summary_of(&mut rng)
         } else {

@@ -54,6 +54,20 @@ pub fn open_library(config: &Config) -> anyhow::Result<Arc<Library>> {
     )?))
 }
 
+/// [`open_library`] for `heatseek serve`: the neighbourhood radii are
+/// computed by a thread of their own after it returns (searches answer
+/// meanwhile, saying that they are not scaled yet).
+pub fn open_library_serving(config: &Config) -> anyhow::Result<Arc<Library>> {
+    let library = Arc::new(Library::open_serving(
+        open_configured_store(config)?,
+        config.pipeline.clone(),
+        config.vocabulary.clone(),
+        config.ranking.clone(),
+    )?);
+    heatseek_ingest::spawn_radii_builder(&library)?;
+    Ok(library)
+}
+
 /// [`open_library`] without the search indexes (`heatseek worker`).
 pub fn open_library_for_ingest(config: &Config) -> anyhow::Result<Arc<Library>> {
     Ok(Arc::new(Library::open_for_ingest(

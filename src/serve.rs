@@ -12,7 +12,7 @@ use std::sync::Arc;
 use heatseek_ingest::Worker;
 use heatseek_server::{serve, shutdown_signal, Metrics, Service};
 
-use crate::ingest::{open_library, StoreArgs};
+use crate::ingest::{open_library_serving, StoreArgs};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -29,7 +29,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     if let Some(b) = &args.bind {
         config.server.bind = b.clone();
     }
-    let library = open_library(&config)?;
+    let library = open_library_serving(&config)?;
     let stats = library.stats();
     tracing::info!(
         data = %config.data.display(),

@@ -241,3 +241,78 @@ fn two_query_nodes_and_two_workers_share_one_postgresql_library() {
     q1.stop();
     q2.stop();
 }
+
+/// `heatseek bench store` writing `n` synthetic shapes (clustered bags of a
+/// `words`-word vocabulary) into the PostgreSQL database at `url`.
+fn synthetic_library(url: &str, n: usize, words: usize) {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_heatseek"))
+        .args(["bench", "store", "--synthetic", &n.to_string()])
+        .args([
+            "--words",
+            &words.to_string(),
+            "--store-url",
+            url,
+            "--write-only",
+        ])
+        .env("HEATSEEK_LOG", "warn")
+        .output()
+        .expect("run heatseek bench store");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn query_nodes_rank_alike_above_the_old_threshold_and_after_deletes_below_it() {
+    // 20,100 shapes: above the 20,000 at which ranking used to fall back to
+    // plain L1 on a node that had grown past it (but not on one started
+    // there). Two query nodes started on it, then 201 shapes deleted
+    // through one (19,899, below), then a third node started: every node
+    // ranks with the radii (`scaled`), and identically.
+    let dir = tempfile::tempdir().unwrap();
+    let db = heatseek_store::testpg::database();
+    let n = 20_100;
+    synthetic_library(&db, n, 8);
+    let env = [
+        ("HEATSEEK_STORE__URL", db.as_str()),
+        ("HEATSEEK_WORKER__THREADS", "0"),
+    ];
+    let q1 = Server::start(&dir.path().join("q1"), &env);
+    let q2 = Server::start(&dir.path().join("q2"), &env);
+    let alike = |a: &Server, b: &Server, ids: &[u64]| {
+        for &id in ids {
+            let (x, y) = (similar(a, id), similar(b, id));
+            assert_eq!(x["ranking"]["scaled"], true, "{}", x["ranking"]);
+            assert_eq!(x["ranking"]["k"], 25);
+            assert_eq!(x["ranking"], y["ranking"]);
+            assert_eq!(x["matches"], y["matches"], "shape {id}");
+            assert_eq!(x["matches"].as_array().unwrap().len(), 10);
+        }
+    };
+    let probes = [202u64, 777, 5_000, 12_345, 20_100];
+    alike(&q1, &q2, &probes);
+    for h in [&q1, &q2] {
+        let health = get(&h.url("/health")).json();
+        assert_eq!(health["ranking"]["scaled"], true, "{health}");
+        assert_eq!(health["shapes"], n);
+    }
+    // Deleted through q1; q2 follows the feed.
+    for id in 1..=201u64 {
+        let a = call("DELETE", &q1.url(&format!("/shapes/{id}")), None, &[]);
+        assert_eq!(a.status, 200, "{}", String::from_utf8_lossy(&a.bytes));
+    }
+    within(Duration::from_secs(60), "q2 followed the deletes", || {
+        let h = get(&q2.url("/health")).json();
+        h["shapes"] == n - 201 && h["feed"]["lag_changes"] == 0
+    });
+    alike(&q1, &q2, &probes);
+    // A node started now, on the smaller library, ranks as the two that
+    // lived through the deletes.
+    let q3 = Server::start(&dir.path().join("q3"), &env);
+    alike(&q3, &q1, &probes);
+    for q in [q1, q2, q3] {
+        q.stop();
+    }
+}

@@ -63,7 +63,16 @@ class SearchResult:
     vocabulary: Optional[int]
     took_ms: float
     query: Dict[str, Any] = field(default_factory=dict)
+    #: Which ranking answered: ``{"scaled": True, "k": 25, "vocabulary": 3}``,
+    #: or ``scaled`` False with a ``reason`` (distances are then plain L1,
+    #: not "about 1 at a typical neighbour").
+    ranking: Dict[str, Any] = field(default_factory=dict)
     raw: Dict[str, Any] = field(default_factory=dict, repr=False)
+
+    @property
+    def scaled(self) -> bool:
+        """Whether the distances were divided by the neighbourhood radii."""
+        return bool(self.ranking.get("scaled", False))
 
     @classmethod
     def from_json(cls, v: Dict[str, Any]) -> "SearchResult":
@@ -82,6 +91,7 @@ class SearchResult:
             vocabulary=v.get("vocabulary"),
             took_ms=v.get("took_ms", 0.0),
             query=v.get("query") or {},
+            ranking=v.get("ranking") or {},
             raw=v,
         )
 

@@ -37,6 +37,10 @@ def test_quick_start_ingest_a_folder_then_search_by_file_and_by_id(server, libra
     query.write_bytes(off(scaled(torus(1.0, 0.31), 1.7, (3.0, 0.0, 0.0))))
     result = client.search(query, k=3)
     assert result.method == "ssbof" and result.vocabulary == trained.vocabulary
+    # the switch computed the new vocabulary's radii before it answered
+    assert result.scaled and result.ranking == {
+        "scaled": True, "k": 25, "vocabulary": trained.vocabulary
+    }, result.ranking
     assert [m.rank for m in result.matches] == [1, 2, 3]
     assert all(isinstance(m.id, int) and m.distance >= 0 for m in result.matches)
     assert all(m.name.startswith("ring/") for m in result.matches), result.matches
@@ -45,6 +49,7 @@ def test_quick_start_ingest_a_folder_then_search_by_file_and_by_id(server, libra
     first = result.matches[0]
     by_id = client.similar(first.id, k=2, method="shapedna")
     assert by_id.method == "shapedna" and first.id not in [m.id for m in by_id.matches]
+    assert not by_id.scaled and "Shape DNA" in by_id.ranking["reason"]
     shapes = list(client.shapes(page=4))
     assert len(shapes) == 6 and {s.collection for s in shapes} == {"ring", "blob"}
     assert client.shape(first.id).name == first.name

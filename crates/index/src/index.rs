@@ -11,6 +11,8 @@ use crate::neighbourhood::{self, Neighbourhoods};
 use crate::topk::{Scored, TopK};
 use crate::{IndexError, Metric};
 
+mod scales;
+
 /// Largest supported dimension: the u8 code kernel sums 255² per entry in u32.
 const MAX_DIM: usize = 65_536;
 
@@ -134,6 +136,17 @@ pub struct Index {
     /// Each row's distances to its k nearest other rows, if kept
     /// ([`Index::keep_neighbourhoods`]).
     neighbourhoods: Option<Neighbourhoods>,
+    /// Inserts and removals so far (see [`Index::neighbourhood_lists_for`]).
+    generation: u64,
+}
+
+/// Lists computed by [`Index::neighbourhood_lists_for`], for
+/// [`Index::set_neighbourhood_lists`].
+#[derive(Debug, Clone)]
+pub struct NeighbourhoodLists {
+    generation: u64,
+    k: usize,
+    lists: Vec<(u64, Vec<f32>)>,
 }
 
 impl Index {
@@ -159,6 +172,7 @@ impl Index {
             rows: HashMap::with_capacity(capacity),
             codes: None,
             neighbourhoods: None,
+            generation: 0,
         })
     }
 
@@ -222,6 +236,7 @@ impl Index {
     /// current quantizer (exact for any value; see [`Index::build_codes`]).
     pub fn insert_tagged(&mut self, id: u64, tag: u32, vector: &[f32]) -> Result<(), IndexError> {
         self.check(vector)?;
+        self.generation += 1;
         let d = self.dim;
         if self.neighbourhoods.is_some() {
             // The new row's list, and the new row offered to every other
@@ -255,12 +270,25 @@ impl Index {
         Ok(())
     }
 
+    /// Moves stored `id` to collection `tag` (its vector, and so every
+    /// distance and neighbourhood, unchanged); returns whether it is stored.
+    pub fn set_tag(&mut self, id: u64, tag: u32) -> bool {
+        match self.rows.get(&id) {
+            Some(&r) => {
+                self.tags[r] = tag;
+                true
+            }
+            None => false,
+        }
+    }
+
     /// Remove `id`; returns whether it was present. O(D): the last row moves
     /// into the hole (with neighbourhoods, see [`Index::keep_neighbourhoods`]).
     pub fn remove(&mut self, id: u64) -> bool {
         let Some(r) = self.rows.remove(&id) else {
             return false;
         };
+        self.generation += 1;
         let d = self.dim;
         // The rows whose lists may hold the removed row: recomputed once it
         // is gone.
@@ -299,82 +327,6 @@ impl Index {
             self.neighbourhoods = Some(n);
         }
         true
-    }
-
-    /// Keeps, from now on, every row's distances to its `k` nearest other
-    /// rows (all tags), exact under [`Index::insert`] and [`Index::remove`]:
-    /// an insert then costs one pass over the rows (as a search does), a
-    /// removal one pass plus one per row that had the removed row among its
-    /// k nearest. Building them measures each of the N²/2 pairs once, in
-    /// tiles of rows that stay in cache (O(N²·D), over threads for large N;
-    /// 15 s at N = 20,000, D = 1176 on two cores); `k` = 0 drops them. See [`Index::neighbourhood_scale`].
-    pub fn keep_neighbourhoods(&mut self, k: usize) {
-        if k == 0 {
-            self.neighbourhoods = None;
-            return;
-        }
-        if self.neighbourhoods.as_ref().is_some_and(|n| n.k == k) {
-            return;
-        }
-        let parallel = self.data.len() >= PARALLEL_MIN_ENTRIES / 16;
-        self.neighbourhoods = Some(Neighbourhoods::build(
-            self.metric,
-            self.dim,
-            &self.data,
-            k,
-            parallel,
-        ));
-    }
-
-    /// The k of [`Index::keep_neighbourhoods`], if kept.
-    pub fn neighbourhood_k(&self) -> Option<usize> {
-        self.neighbourhoods.as_ref().map(|n| n.k)
-    }
-
-    /// r_x of stored `id`: the mean distance to its k nearest other rows
-    /// (fewer when the index holds k or fewer others; 0 when it holds no
-    /// other). None without neighbourhoods or for an unknown id.
-    pub fn neighbourhood_scale(&self, id: u64) -> Option<f32> {
-        let n = self.neighbourhoods.as_ref()?;
-        Some(n.scales[*self.rows.get(&id)?])
-    }
-
-    /// The largest r_x of the rows (None without neighbourhoods or rows):
-    /// the bound that makes a scaled top-k exact from a finite pool.
-    pub fn max_neighbourhood_scale(&self) -> Option<f32> {
-        let n = self.neighbourhoods.as_ref()?;
-        n.scales.iter().copied().reduce(f32::max)
-    }
-
-    /// r_q of `query`  #D: its mean distance to its k nearest rows, `exclude`
-    /// left out (the query's own row, for a stored query). As
-    /// [`Index::neighbourhood_scale`] for a stored vector. None without
-    /// neighbourhoods.
-    pub fn query_neighbourhood_scale(
-        &self,
-        query: &[f32],
-        exclude: Option<u64>,
-    ) -> Result<Option<f32>, IndexError> {
-        let Some(k) = self.neighbourhood_k() else {
-            return Ok(None);
-        };
-        let hits = self.search(query, k + 1, Filter::All)?;
-        Ok(self.neighbourhood_scale_of_hits(&hits, exclude))
-    }
-
-    /// r_q from `hits`, the head of a search of the query over every row
-    /// (`Filter::All`) holding at least k + 1 hits or every row: the value
-    /// of [`Index::query_neighbourhood_scale`] without its scan. None
-    /// without neighbourhoods.
-    pub fn neighbourhood_scale_of_hits(&self, hits: &[Hit], exclude: Option<u64>) -> Option<f32> {
-        let k = self.neighbourhood_k()?;
-        let list: Vec<f32> = hits
-            .iter()
-            .filter(|h| Some(h.id) != exclude)
-            .take(k)
-            .map(|h| h.distance)
-            .collect();
-        Some(neighbourhood::mean(&list))
     }
 
     /// distances  #N of `vector` to every row, in row order (the search

@@ -36,5 +36,5 @@ mod neighbourhood;
 mod topk;
 
 pub use error::IndexError;
-pub use index::{Filter, Hit, Index, Parallel, SearchParams, SearchStats};
+pub use index::{Filter, Hit, Index, NeighbourhoodLists, Parallel, SearchParams, SearchStats};
 pub use metric::Metric;

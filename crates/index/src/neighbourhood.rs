@@ -15,6 +15,12 @@
 //!
 //! Rows are kept in the index's row order: `lists[r]` belongs to row r and
 //! moves with it on a swap-remove.
+//!
+//! A build can be done all at once ([`Neighbourhoods::build`]) or planned
+//! and filled a few rows at a time ([`Neighbourhoods::planned`],
+//! [`lists_of`]): a row not yet built takes no part in the upkeep (its list
+//! is computed later against every row then present), so the lists end the
+//! same either way.
 
 use rayon::prelude::*;
 
@@ -35,6 +41,10 @@ pub(crate) struct Neighbourhoods {
     pub lists: Vec<Vec<f32>>,
     /// scales  #N: the mean of each list (0 for an empty list).
     pub scales: Vec<f32>,
+    /// built  #N: whether row r's list has been computed.
+    pub built: Vec<bool>,
+    /// Rows whose list is still to be computed.
+    pub pending: usize,
 }
 
 impl Neighbourhoods {
@@ -43,6 +53,19 @@ impl Neighbourhoods {
             k: k.max(1),
             lists: Vec::new(),
             scales: Vec::new(),
+            built: Vec::new(),
+            pending: 0,
+        }
+    }
+
+    /// Lists for `rows` rows, none of them computed yet.
+    pub fn planned(k: usize, rows: usize) -> Self {
+        Neighbourhoods {
+            k: k.max(1),
+            lists: vec![Vec::new(); rows],
+            scales: vec![0.0; rows],
+            built: vec![false; rows],
+            pending: rows,
         }
     }
 
@@ -112,41 +135,53 @@ impl Neighbourhoods {
         n
     }
 
-    /// Appends a row's list.
+    /// Appends a row's list (computed).
     pub fn push(&mut self, list: Vec<f32>) {
         self.scales.push(mean(&list));
         self.lists.push(list);
+        self.built.push(true);
     }
 
-    /// Offers distance `d` to row `r`'s list; keeps its scale current.
+    /// Offers distance `d` to row `r`'s list (if computed); keeps its scale
+    /// current.
     pub fn offer_to(&mut self, r: usize, d: f32) {
-        if offer(&mut self.lists[r], self.k, d) {
+        if self.built[r] && offer(&mut self.lists[r], self.k, d) {
             self.scales[r] = mean(&self.lists[r]);
         }
     }
 
-    /// Replaces row `r`'s list.
+    /// Replaces row `r`'s list; the row counts as computed from now on.
     pub fn set(&mut self, r: usize, list: Vec<f32>) {
         self.scales[r] = mean(&list);
         self.lists[r] = list;
+        if !self.built[r] {
+            self.built[r] = true;
+            self.pending -= 1;
+        }
     }
 
     /// Whether a row at distance `d` from row `r` may be in its list (so
-    /// that removing that row changes the list).
+    /// that removing that row changes the list); never for a row not yet
+    /// computed.
     pub fn holds(&self, r: usize, d: f32) -> bool {
         let list = &self.lists[r];
-        list.len() < self.k || list.last().is_some_and(|&last| d <= last)
+        self.built[r] && (list.len() < self.k || list.last().is_some_and(|&last| d <= last))
     }
 
     pub fn swap_remove(&mut self, r: usize) {
+        if !self.built[r] {
+            self.pending -= 1;
+        }
         self.lists.swap_remove(r);
         self.scales.swap_remove(r);
+        self.built.swap_remove(r);
     }
 
     pub fn memory_bytes(&self) -> usize {
         self.lists.capacity() * std::mem::size_of::<Vec<f32>>()
             + self.lists.iter().map(|l| l.capacity() * 4).sum::<usize>()
             + self.scales.capacity() * 4
+            + self.built.capacity()
     }
 }
 
@@ -162,15 +197,22 @@ pub(crate) fn lists_of(
     parallel: bool,
 ) -> Vec<Vec<f32>> {
     let k = k.max(1);
-    let rows = data.len() / dim.max(1);
     let row = |i: usize| &data[i * dim..(i + 1) * dim];
+    // Blocks of rows that stay in L2 while each target of the tile is
+    // measured against them by the block kernel (one call a block, not a
+    // call a pair: at small D the call dominated).
+    let block = (256 * 1024 / (4 * dim.max(1))).clamp(1, 1024);
     let tile = |own: &[usize]| {
         let mut lists = vec![Vec::with_capacity(k + 1); own.len()];
-        for j in 0..rows {
-            let rj = row(j);
+        let mut out = vec![0f32; block];
+        for (b, rows_b) in data.chunks(block * dim).enumerate() {
+            let n = rows_b.len() / dim;
             for (list, &i) in lists.iter_mut().zip(own) {
-                if i != j {
-                    offer(list, k, kernel::distance(metric, row(i), rj));
+                kernel::block_f32(metric, rows_b, row(i), &mut out[..n]);
+                for (r, &d) in out[..n].iter().enumerate() {
+                    if b * block + r != i {
+                        offer(list, k, d);
+                    }
                 }
             }
         }

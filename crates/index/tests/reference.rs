@@ -377,6 +377,75 @@ fn reference_scale(model: &BTreeMap<u64, (u32, Vec<f32>)>, id: u64, k: usize) ->
 }
 
 #[test]
+fn a_build_in_steps_between_updates_ends_with_the_exact_scales() {
+    // What a query node does at start: the lists planned, computed a few
+    // rows at a time while shapes come and go; no scale is reported until
+    // every list is in, and then each is the exact one.
+    let mut rng = Rng(91);
+    let (d, k) = (16, 4);
+    let mut index = Index::new(Metric::L1, d).unwrap();
+    let mut model: BTreeMap<u64, (u32, Vec<f32>)> = BTreeMap::new();
+    for id in 0..60u64 {
+        let v = rng.vector(d);
+        index.insert(id, &v).unwrap();
+        model.insert(id, (0, v));
+    }
+    index.plan_neighbourhoods(k);
+    assert_eq!(index.neighbourhood_progress(), Some((k, 60)));
+    let mut next = 1000u64;
+    let mut stale_refused = false;
+    while index.neighbourhood_progress().unwrap().1 > 0 {
+        assert_eq!(index.neighbourhood_k(), None, "not reported while pending");
+        assert_eq!(index.max_neighbourhood_scale(), None);
+        let ids = index.pending_neighbourhood_ids(7);
+        let lists = index.neighbourhood_lists_for(&ids);
+        // An update between computing and taking the lists: they are
+        // refused (they miss the new row) and computed again.
+        if !stale_refused {
+            let v = rng.vector(d);
+            index.insert(next, &v).unwrap();
+            model.insert(next, (0, v));
+            next += 1;
+            assert!(!index.set_neighbourhood_lists(lists));
+            stale_refused = true;
+            continue;
+        }
+        assert!(index.set_neighbourhood_lists(lists));
+        match rng.below(3) {
+            0 => {
+                let v = rng.vector(d);
+                index.insert(next, &v).unwrap();
+                model.insert(next, (0, v));
+                next += 1;
+            }
+            1 => {
+                let id = *model.keys().nth(rng.below(model.len())).unwrap();
+                assert!(index.remove(id));
+                model.remove(&id);
+            }
+            _ => {}
+        }
+    }
+    assert_eq!(index.neighbourhood_k(), Some(k));
+    for &id in model.keys() {
+        let want = reference_scale(&model, id, k);
+        let got = index.neighbourhood_scale(id).unwrap();
+        assert!(
+            (got - want).abs() <= 1e-6 * want.max(1.0),
+            "{id}: {got} vs {want}"
+        );
+    }
+    // A planned build finished at once gives the same.
+    let mut whole = index.clone();
+    whole.plan_neighbourhoods(0);
+    whole.plan_neighbourhoods(k);
+    whole.keep_neighbourhoods(k);
+    for &id in model.keys() {
+        assert_eq!(whole.neighbourhood_scale(id), index.neighbourhood_scale(id));
+    }
+}
+
+#[test]
 fn neighbourhood_scales_stay_exact_through_inserts_replacements_and_removals() {
     let mut rng = Rng(77);
     let (d, k) = (24, 5);

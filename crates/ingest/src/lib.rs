@@ -26,8 +26,8 @@ pub use admission::{
     AdmittedModels, MemoryBudget, Reservation,
 };
 pub use library::{
-    Committed, FeedStatus, Library, LibraryError, LibraryStats, Match, Method, QueryVectors,
-    SearchResult, StuckChange, DUPLICATE_TOLERANCE,
+    spawn_radii_builder, Committed, FeedStatus, Library, LibraryError, LibraryStats, Match, Method,
+    QueryVectors, RankingInfo, SearchResult, StuckChange, DUPLICATE_TOLERANCE,
 };
 pub use pipeline::{
     check_model, check_size, load_model, process, process_loaded, reencode, solve_verified, Loaded,

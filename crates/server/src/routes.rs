@@ -622,10 +622,18 @@ pub async fn health(State(s): State<SharedState>) -> Json<Health> {
             resyncs: f.resyncs,
         }
     });
-    let ready = availability.reachable && feed.as_ref().is_none_or(|f| f.stuck.is_none());
+    let healthy = availability.reachable && feed.as_ref().is_none_or(|f| f.stuck.is_none());
+    let ranking = s.library.bag_ranking_info();
+    let starting = s.library.radii_pending() > 0;
     Json(Health {
-        status: if ready { "ok" } else { "degraded" }.into(),
-        ready,
+        status: match (healthy, starting) {
+            (false, _) => "degraded",
+            (true, true) => "starting",
+            (true, false) => "ok",
+        }
+        .into(),
+        ready: healthy && !starting,
+        ranking: RankingView::from(&ranking),
         shapes: s.library.len(),
         queue: s.worker.queue_len(),
         processing: s.worker.busy(),

@@ -3,7 +3,7 @@
 
 use std::time::{Duration, UNIX_EPOCH};
 
-use heatseek_ingest::{Match, SearchResult};
+use heatseek_ingest::{Match, RankingInfo, SearchResult};
 use heatseek_store::{ShapeRecord, Task, TaskKind, VocabularyRecord};
 use serde::Serialize;
 use serde_json::Value;
@@ -219,6 +219,35 @@ impl From<&Match> for MatchView {
     }
 }
 
+/// Which ranking answered: BoF and SS-BoF distances divided by the
+/// neighbourhood radii (`scaled`: about 1 at a shape's typical neighbour),
+/// or plain distances, with the reason.
+#[derive(Serialize, ToSchema)]
+#[schema(example = json!({"scaled": true, "k": 25, "vocabulary": 3}))]
+pub struct RankingView {
+    pub scaled: bool,
+    /// `[ranking] neighbourhood`: the radius is the mean distance to this
+    /// many nearest shapes.
+    pub k: usize,
+    /// The vocabulary version the radii belong to.
+    pub vocabulary: Option<u32>,
+    /// Why the distances are not scaled (absent when they are): Shape DNA,
+    /// scaling off, or the radii still being computed after a start.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reason: Option<String>,
+}
+
+impl From<&RankingInfo> for RankingView {
+    fn from(r: &RankingInfo) -> RankingView {
+        RankingView {
+            scaled: r.scaled,
+            k: r.k,
+            vocabulary: r.vocabulary,
+            reason: r.reason.clone(),
+        }
+    }
+}
+
 #[derive(Serialize, ToSchema)]
 pub struct SearchView {
     /// Nearest first.
@@ -228,6 +257,8 @@ pub struct SearchView {
     /// The vocabulary version the distances were computed under (null for
     /// Shape DNA without a vocabulary).
     pub vocabulary: Option<u32>,
+    /// Which ranking answered (the meaning of `distance`).
+    pub ranking: RankingView,
     pub took_ms: f64,
     /// For a search by model: the query's format, mesh statistics, repair
     /// report and pipeline stage times. For a search by id: the shape.
@@ -241,6 +272,7 @@ impl SearchView {
             matches: r.matches.iter().map(MatchView::from).collect(),
             method: r.method.name().into(),
             vocabulary: r.vocabulary,
+            ranking: RankingView::from(&r.ranking),
             took_ms: (took_ms * 1000.0).round() / 1000.0,
             query,
         }
@@ -303,12 +335,17 @@ pub struct VocabularyView {
 
 #[derive(Serialize, ToSchema)]
 pub struct Health {
-    /// `ok`, or `degraded` while the store cannot be reached or a change of
-    /// the feed cannot be applied (searches still answer from memory).
+    /// `ok`; `starting` while the neighbourhood radii are computed after a
+    /// start (searches answer, ranked by plain distances, see `ranking`);
+    /// `degraded` while the store cannot be reached or a change of the feed
+    /// cannot be applied (searches still answer from memory).
     pub status: String,
-    /// `false` while degraded: writes and store-backed reads fail (503
+    /// `false` while starting or degraded: the ranking differs from a
+    /// started node's, or writes and store-backed reads fail (503
     /// `store_unavailable`), or this node's index is behind the store.
     pub ready: bool,
+    /// Which ranking BoF and SS-BoF searches get now.
+    pub ranking: RankingView,
     pub shapes: usize,
     /// Tasks waiting.
     pub queue: usize,

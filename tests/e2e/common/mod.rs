@@ -46,7 +46,13 @@ impl Server {
             let mut sink = Vec::new();
             let _ = out.read_to_end(&mut sink);
         });
-        Server { child, base }
+        let server = Server { child, base };
+        // Searches rank scaled once the radii are computed after the start
+        // (`starting` until then): the tests compare scaled rankings.
+        within(Duration::from_secs(120), "radii computed", || {
+            get(&server.url("/health")).json()["status"] != "starting"
+        });
+        server
     }
 
     pub fn url(&self, path: &str) -> String {

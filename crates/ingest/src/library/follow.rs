@@ -191,7 +191,8 @@ impl Library {
     pub(super) fn resync(&self) -> Result<(), LibraryError> {
         use std::sync::atomic::Ordering::SeqCst;
         let started = Instant::now();
-        let loaded = super::snapshot::load(&self.store, &self.params, &self.ranking, self.indexes)?;
+        let loaded =
+            super::snapshot::load(&self.store, &self.params, &self.ranking, self.indexes, true)?;
         let _w = self.lock_writer();
         let shapes = loaded.snapshot.shapes.len();
         *self.digests.lock().unwrap_or_else(|e| e.into_inner()) = loaded.digests;
@@ -259,7 +260,6 @@ impl Library {
         }
         if let Some(e) = encoding {
             s.insert_encoding(record.id, tag, e, self.ranking.bag_normalization)?;
-            s.bound_neighbourhoods(&self.ranking);
         }
         s.shapes.insert(
             record.id,
@@ -329,6 +329,11 @@ impl Library {
                 .and_then(|_| ssbof.insert(id, &self.ranked(&e.ssbof)))
                 .map_err(|e| heatseek_store::StoreError::Encode(e.to_string()))
         })?;
+        // The radii of the new version are computed before the switch,
+        // outside the writer lock: the old version keeps ranking (scaled)
+        // meanwhile, and the shapes applied since are added under the lock
+        // below, keeping them exact.
+        finish_indexes(&mut bof, &mut ssbof, &self.ranking, true);
         let _w = self.lock_writer();
         let tags: HashMap<ShapeId, u32> = self
             .read()
@@ -352,7 +357,6 @@ impl Library {
             }
         }
         retag(&mut bof, &mut ssbof, &tags)?;
-        finish_indexes(&mut bof, &mut ssbof, &self.ranking);
         {
             let mut s = self.write();
             s.vocabulary = Some(record.clone());

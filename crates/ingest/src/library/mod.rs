@@ -16,9 +16,11 @@
 //! | `commit.rs` | an ingest task's commit, duplicate checks, deletes |
 //! | `follow.rs` | the change feed of a shared store, reloading |
 //! | `retrain.rs` | a new vocabulary and the atomic switch |
+//! | `radii.rs` | the neighbourhood radii built in steps, which ranking answered |
 
 mod commit;
 mod follow;
+mod radii;
 mod retrain;
 mod search;
 mod snapshot;
@@ -34,6 +36,7 @@ use heatseek_index::Index;
 use heatseek_store::{ShapeId, Store, VocabularyRecord};
 
 pub use commit::PreparedCommit;
+pub use radii::{spawn_radii_builder, RankingInfo};
 pub use status::{FeedStatus, StuckChange};
 pub use types::{
     Committed, LibraryError, LibraryStats, Match, Method, QueryVectors, SearchResult,
@@ -92,7 +95,20 @@ impl Library {
         vocabulary_params: VocabularyParams,
         ranking: RankingParams,
     ) -> Result<Library, LibraryError> {
-        Self::open_inner(store, params, vocabulary_params, ranking, true)
+        Self::open_inner(store, params, vocabulary_params, ranking, true, true)
+    }
+
+    /// [`Library::open_with`] for a server: the neighbourhood radii are not
+    /// computed before it returns but planned, for
+    /// [`spawn_radii_builder`]'s thread to compute while searches answer
+    /// (ranked without them, and saying so, until they are complete).
+    pub fn open_serving(
+        store: Arc<dyn Store>,
+        params: PipelineParams,
+        vocabulary_params: VocabularyParams,
+        ranking: RankingParams,
+    ) -> Result<Library, LibraryError> {
+        Self::open_inner(store, params, vocabulary_params, ranking, true, false)
     }
 
     /// A library that ingests and retrains but does not search: it keeps
@@ -106,7 +122,7 @@ impl Library {
         vocabulary_params: VocabularyParams,
         ranking: RankingParams,
     ) -> Result<Library, LibraryError> {
-        Self::open_inner(store, params, vocabulary_params, ranking, false)
+        Self::open_inner(store, params, vocabulary_params, ranking, false, true)
     }
 
     /// Whether this library holds the search indexes (see
@@ -121,8 +137,16 @@ impl Library {
         vocabulary_params: VocabularyParams,
         ranking: RankingParams,
         indexes: bool,
+        radii_now: bool,
     ) -> Result<Library, LibraryError> {
         let start = Instant::now();
+        if let Some(max) = ranking.neighbourhood_max_shapes {
+            tracing::warn!(
+                max,
+                "[ranking] neighbourhood_max_shapes is no longer used: libraries of any size \
+                 rank with neighbourhood scaling; remove it from the configuration"
+            );
+        }
         if !store.shared() {
             // Encodings of a retrain that crashed before its switch. In a
             // shared store they may be another process's retrain at work:
@@ -133,7 +157,7 @@ impl Library {
             snapshot,
             digests,
             cursor,
-        } = snapshot::load(&store, &params, &ranking, indexes)?;
+        } = snapshot::load(&store, &params, &ranking, indexes, radii_now)?;
         let shapes = snapshot.shapes.len();
         let running = crate::settings::descriptor_settings(&params);
         let settings = if shapes == 0 {

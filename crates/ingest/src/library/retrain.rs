@@ -175,6 +175,12 @@ impl Library {
             })?;
         flush_chunk(&mut chunk, &mut bof, &mut ssbof, &mut encoded_ids)?;
         hook("encoded");
+        // The new version's radii, outside the writer lock (ingest and the
+        // old version's scaled ranking go on); the writes made meanwhile are
+        // added under it below, keeping them exact.
+        if self.indexes {
+            finish_indexes(&mut bof, &mut ssbof, &self.ranking, true);
+        }
 
         // 3. Catch up with writes made meanwhile and switch.
         let _w = self.lock_writer();
@@ -214,9 +220,6 @@ impl Library {
             ssbof.remove(id);
         }
         retag(&mut bof, &mut ssbof, &tags)?;
-        if self.indexes {
-            finish_indexes(&mut bof, &mut ssbof, &self.ranking);
-        }
         // A shared store refuses the switch while shapes committed by other
         // processes lack an encoding of the new version: encode, retry.
         let mut round = 0;

@@ -76,6 +76,7 @@ impl Library {
         exclude: Option<ShapeId>,
     ) -> Result<SearchResult, LibraryError> {
         let version = s.vocabulary.as_ref().map(|v| v.version);
+        let ranking = super::RankingInfo::of(s, method, &self.ranking);
         let Some(index) = s.index(method) else {
             return Err(LibraryError::NoVocabulary(method.name()));
         };
@@ -88,6 +89,7 @@ impl Library {
                         matches: Vec::new(),
                         method,
                         vocabulary: version,
+                        ranking,
                     })
                 }
             },
@@ -132,6 +134,7 @@ impl Library {
             matches,
             method,
             vocabulary: version,
+            ranking,
         })
     }
 

@@ -60,23 +60,6 @@ impl Snapshot {
         Ok(())
     }
 
-    /// Drops the neighbourhood scales once the library has outgrown
-    /// `[ranking] neighbourhood_max_shapes` (see [`finish_indexes`]).
-    pub(super) fn bound_neighbourhoods(&mut self, ranking: &RankingParams) {
-        if let (Some(bof), Some(ssbof)) = (&mut self.bof, &mut self.ssbof) {
-            if bof.neighbourhood_k().is_some() && neighbourhood_k(ranking, bof.len()) == 0 {
-                bof.keep_neighbourhoods(0);
-                ssbof.keep_neighbourhoods(0);
-                tracing::warn!(
-                    shapes = bof.len(),
-                    max = ranking.neighbourhood_max_shapes,
-                    "the library outgrew [ranking] neighbourhood_max_shapes: BoF and SS-BoF \
-                     rank without neighbourhood scaling from now on"
-                );
-            }
-        }
-    }
-
     /// The index a method searches (`None`: a bag method before any
     /// vocabulary).
     pub(super) fn index(&self, method: Method) -> Option<&Index> {
@@ -104,34 +87,34 @@ pub(super) fn encoding_indexes(
 }
 
 /// Readies freshly filled encoding indexes for searching: the SS-BoF codes
-/// of a large library, and the neighbourhood scales of `[ranking]
-/// neighbourhood` while the library is within `neighbourhood_max_shapes`.
-pub(super) fn finish_indexes(bof: &mut Index, ssbof: &mut Index, ranking: &RankingParams) {
+/// of a large library, and the neighbourhood lists of `[ranking]
+/// neighbourhood`, computed now (`now`) or planned, for
+/// [`super::Library::build_neighbourhoods_step`] to compute while searches
+/// rank without them.
+pub(super) fn finish_indexes(
+    bof: &mut Index,
+    ssbof: &mut Index,
+    ranking: &RankingParams,
+    now: bool,
+) {
     if ssbof.len() >= CODES_FROM {
         ssbof.build_codes();
     }
-    let k = neighbourhood_k(ranking, bof.len());
-    if k > 0 {
+    let k = ranking.neighbourhood;
+    if now {
         let started = Instant::now();
         bof.keep_neighbourhoods(k);
         ssbof.keep_neighbourhoods(k);
-        tracing::debug!(
-            shapes = bof.len(),
-            ms = started.elapsed().as_secs_f64() * 1e3,
-            "neighbourhood scales built"
-        );
+        if k > 0 {
+            tracing::debug!(
+                shapes = bof.len(),
+                ms = started.elapsed().as_secs_f64() * 1e3,
+                "neighbourhood scales built"
+            );
+        }
     } else {
-        bof.keep_neighbourhoods(0);
-        ssbof.keep_neighbourhoods(0);
-    }
-}
-
-/// The neighbourhood k for a library of `shapes` (0: no scaling).
-pub(super) fn neighbourhood_k(ranking: &RankingParams, shapes: usize) -> usize {
-    if shapes > ranking.neighbourhood_max_shapes {
-        0
-    } else {
-        ranking.neighbourhood
+        bof.plan_neighbourhoods(k);
+        ssbof.plan_neighbourhoods(k);
     }
 }
 
@@ -147,12 +130,14 @@ pub(super) struct Loaded {
 /// vocabulary and its encodings (indexes only if `indexes`). Shapes without
 /// an encoding under the current vocabulary (none, unless a crash
 /// interrupted a write) are re-encoded from their summaries and the
-/// encodings written back.
+/// encodings written back. The neighbourhood lists are computed now if
+/// `build_now`, else planned (see [`finish_indexes`]).
 pub(super) fn load(
     store: &Arc<dyn Store>,
     params: &PipelineParams,
     ranking: &RankingParams,
     indexes: bool,
+    build_now: bool,
 ) -> Result<Loaded, LibraryError> {
     // A shared store: the feed position is read before the load, so that
     // writes made during it are applied (again, harmlessly) afterwards.
@@ -252,15 +237,7 @@ pub(super) fn load(
             store.flush()?;
         }
         if let (Some(bof), Some(ssbof)) = (&mut snap.bof, &mut snap.ssbof) {
-            finish_indexes(bof, ssbof, ranking);
-            if bof.neighbourhood_k().is_none() && ranking.neighbourhood > 0 {
-                tracing::warn!(
-                    shapes = bof.len(),
-                    max = ranking.neighbourhood_max_shapes,
-                    "the library is larger than [ranking] neighbourhood_max_shapes: \
-                     BoF and SS-BoF rank without neighbourhood scaling"
-                );
-            }
+            finish_indexes(bof, ssbof, ranking, build_now);
         }
     }
     Ok(Loaded {
@@ -285,12 +262,8 @@ pub(super) fn retag(
                 ssbof.remove(id);
             }
             Some(&tag) if bof.tag(id) != Some(tag) => {
-                let (b, s) = (
-                    bof.get(id).unwrap().to_vec(),
-                    ssbof.get(id).unwrap().to_vec(),
-                );
-                bof.insert_tagged(id, tag, &b)?;
-                ssbof.insert_tagged(id, tag, &s)?;
+                bof.set_tag(id, tag);
+                ssbof.set_tag(id, tag);
             }
             Some(_) => {}
         }

@@ -61,6 +61,8 @@ pub struct SearchResult {
     pub method: Method,
     /// The vocabulary version the BoF/SS-BoF distances were computed under.
     pub vocabulary: Option<VocabularyVersion>,
+    /// Which ranking answered (scaled by the neighbourhood radii or not).
+    pub ranking: super::RankingInfo,
 }
 
 /// Why a search or write could not be done.

@@ -33,11 +33,11 @@ pub struct RankingParams {
     /// these scaled values, about 1 at a shape's typical neighbour. 25 by the
     /// study (about one benchmark class: 15 to 40 were all better than none).
     pub neighbourhood: usize,
-    /// Libraries of more shapes than this rank without the scaling: keeping
-    /// every shape's k nearest distances exact costs a pass over the library
-    /// per insert and N passes to build (O(N²) at start), which is what
-    /// bounds it.
-    pub neighbourhood_max_shapes: usize,
+    /// No longer used (read so that older configuration files still load):
+    /// libraries of any size keep the scaling. A value set is warned about
+    /// at start.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub neighbourhood_max_shapes: Option<usize>,
 }
 
 impl Default for RankingParams {
@@ -46,7 +46,7 @@ impl Default for RankingParams {
             bag_normalization: BagNormalization::Hellinger,
             query_expansion: 4,
             neighbourhood: 25,
-            neighbourhood_max_shapes: 20_000,
+            neighbourhood_max_shapes: None,
         }
     }
 }

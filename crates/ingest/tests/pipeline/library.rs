@@ -455,7 +455,7 @@ fn ranking_compares_normalized_bags_and_expands_the_query() {
         bag_normalization: BagNormalization::Hellinger,
         query_expansion: 2,
         neighbourhood: 3,
-        neighbourhood_max_shapes: 1000,
+        neighbourhood_max_shapes: None,
     });
     let r = |x: u64| -> f32 {
         let mut d: Vec<f32> = ids
@@ -489,6 +489,15 @@ fn ranking_compares_normalized_bags_and_expands_the_query() {
             assert!((want.iter().find(|w| w.0 == m.id).unwrap().1 - d).abs() < 1e-4);
         }
     }
+    assert_eq!(
+        got.ranking,
+        heatseek_ingest::RankingInfo {
+            scaled: true,
+            k: 3,
+            vocabulary: Some(v),
+            reason: None
+        }
+    );
     // The top 3 alone (a pool smaller than the library) is the same.
     let top3 = scaled.similar(q, Method::Bof, 3, None).unwrap();
     assert_eq!(top3.matches[..], got.matches[..3]);
@@ -502,7 +511,47 @@ fn ranking_compares_normalized_bags_and_expands_the_query() {
         .search(&query, Method::Bof, 2, None, None, &|_, _| unreachable!())
         .unwrap();
     assert_eq!((own.matches[0].id, own.matches[0].distance), (q, 0.0));
+    // Opened to serve, the radii are computed after the open, step by step:
+    // until then searches rank by the plain distances and say so; then
+    // exactly as the library whose radii were computed at once.
+    let ranking = scaled.ranking().clone();
     drop(scaled);
+    let plain = {
+        let unscaled = reopen(RankingParams {
+            neighbourhood: 0,
+            ..ranking.clone()
+        });
+        unscaled.similar(q, Method::Bof, 3, None).unwrap().matches
+    };
+    let served = {
+        let store: Arc<dyn Store> =
+            Arc::new(SledStore::open(&path, StoreOptions::default()).expect("store"));
+        Library::open_serving(store, params(), vocabulary_params(), ranking.clone())
+            .expect("library")
+    };
+    assert_eq!(served.radii_pending(), 2 * ids.len());
+    let early = served.similar(q, Method::Bof, 3, None).unwrap();
+    assert!(!early.ranking.scaled);
+    assert!(
+        early
+            .ranking
+            .reason
+            .as_deref()
+            .unwrap()
+            .contains("being computed"),
+        "{:?}",
+        early.ranking
+    );
+    assert_eq!(early.matches, plain);
+    let mut steps = 0;
+    while served.build_radii_step() > 0 {
+        steps += 1;
+        assert!(steps < 1000, "the build ends");
+    }
+    let later = served.similar(q, Method::Bof, ids.len(), None).unwrap();
+    assert_eq!(later.ranking, got.ranking);
+    assert_eq!(later.matches, got.matches);
+    drop(served);
 }
 
 #[test]
