@@ -83,6 +83,10 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         shutdown_signal(),
     ))?;
     worker.shutdown();
+    // A later start takes the radii instead of computing them.
+    if let Err(e) = library.checkpoint_radii() {
+        tracing::warn!(error = %e, "the radii could not be checkpointed");
+    }
     library.store().flush()?;
     tracing::info!("stopped");
     Ok(ExitCode::SUCCESS)

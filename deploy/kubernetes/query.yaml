@@ -58,8 +58,8 @@ spec:
             httpGet: { path: /health, port: http }
             periodSeconds: 5
             failureThreshold: 60
-          readinessProbe:
-            httpGet: { path: /health, port: http }
+          readinessProbe: # 503 while starting (radii) or degraded
+            httpGet: { path: /ready, port: http }
             periodSeconds: 10
             timeoutSeconds: 3
           livenessProbe:

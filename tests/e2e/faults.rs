@@ -464,6 +464,10 @@ fn a_follower_fed_a_change_it_cannot_apply_reports_it_within_seconds() {
     );
     assert_eq!(h["feed"]["lag_changes"], 1, "{h}");
     assert_eq!(h["store"]["reachable"], true, "{h}");
+    // The readiness probe's answer: 503, with the same body.
+    let r = get(&q.url("/ready"));
+    assert_eq!(r.status, 503);
+    assert_eq!(r.json()["feed"]["stuck"]["change"], "vocabulary 999");
     within(Duration::from_secs(5), "reported in /metrics", || {
         let page = String::from_utf8(get(&q.url("/metrics")).bytes).unwrap();
         metric(&page, "heatseek_feed_stuck") == Some(1.0)
@@ -484,5 +488,6 @@ fn a_follower_fed_a_change_it_cannot_apply_reports_it_within_seconds() {
     });
     let page = String::from_utf8(get(&q.url("/metrics")).bytes).unwrap();
     assert_eq!(metric(&page, "heatseek_feed_stuck"), Some(0.0));
+    assert_eq!(get(&q.url("/ready")).status, 200);
     q.stop();
 }

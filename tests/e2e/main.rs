@@ -8,6 +8,7 @@
 
 mod common;
 
+mod bad_input;
 mod browser;
 mod cli;
 mod crash;

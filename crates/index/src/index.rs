@@ -7,11 +7,13 @@ use rayon::prelude::*;
 
 use crate::codes::Codes;
 use crate::kernel;
-use crate::neighbourhood::{self, Neighbourhoods};
+use crate::neighbourhood::{self, Near, Neighbourhoods};
 use crate::topk::{Scored, TopK};
 use crate::{IndexError, Metric};
 
 mod scales;
+
+pub use scales::{NeighbourhoodCheckpoint, Restored};
 
 /// Largest supported dimension: the u8 code kernel sums 255² per entry in u32.
 const MAX_DIM: usize = 65_536;
@@ -146,7 +148,7 @@ pub struct Index {
 pub struct NeighbourhoodLists {
     generation: u64,
     k: usize,
-    lists: Vec<(u64, Vec<f32>)>,
+    lists: Vec<(u64, Vec<Near>)>,
 }
 
 impl Index {
@@ -246,9 +248,9 @@ impl Index {
             let distances = self.distances_to(vector);
             if let Some(n) = &mut self.neighbourhoods {
                 for (r, &dist) in distances.iter().enumerate() {
-                    n.offer_to(r, dist);
+                    n.offer_to(r, dist, id);
                 }
-                let list = n.list_of(&distances, None);
+                let list = n.list_of(&distances, &self.ids, None);
                 n.push(list);
             }
         }
@@ -320,7 +322,15 @@ impl Index {
             n.swap_remove(r);
             let stale: Vec<usize> = stale.iter().map(|id| self.rows[id]).collect();
             let parallel = stale.len() > 16 && self.data.len() >= PARALLEL_MIN_ENTRIES / 16;
-            let lists = neighbourhood::lists_of(self.metric, d, &self.data, &stale, n.k, parallel);
+            let lists = neighbourhood::lists_of(
+                self.metric,
+                d,
+                &self.data,
+                &self.ids,
+                &stale,
+                n.k,
+                parallel,
+            );
             for (row, list) in stale.into_iter().zip(lists) {
                 n.set(row, list);
             }

@@ -36,5 +36,9 @@ mod neighbourhood;
 mod topk;
 
 pub use error::IndexError;
-pub use index::{Filter, Hit, Index, NeighbourhoodLists, Parallel, SearchParams, SearchStats};
+pub use index::{
+    Filter, Hit, Index, NeighbourhoodCheckpoint, NeighbourhoodLists, Parallel, Restored,
+    SearchParams, SearchStats,
+};
 pub use metric::Metric;
+pub use neighbourhood::Near;

@@ -32,13 +32,22 @@ use crate::{kernel, Metric};
 /// instead of reading the whole matrix once per row.
 const TILE: usize = 16;
 
+/// One entry of a row's list: the distance to another row, and that row's
+/// id (so that a list restored from a checkpoint can tell whether a shape
+/// deleted since was among its nearest).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Near {
+    pub distance: f32,
+    pub id: u64,
+}
+
 /// The k smallest distances of every row to the other rows.
 #[derive(Debug, Clone)]
 pub(crate) struct Neighbourhoods {
     /// k, the neighbours per row (≥ 1).
     pub k: usize,
-    /// lists  #N, each ascending, of min(k, N − 1) distances.
-    pub lists: Vec<Vec<f32>>,
+    /// lists  #N, each ascending by distance, of min(k, N − 1) entries.
+    pub lists: Vec<Vec<Near>>,
     /// scales  #N: the mean of each list (0 for an empty list).
     pub scales: Vec<f32>,
     /// built  #N: whether row r's list has been computed.
@@ -69,31 +78,38 @@ impl Neighbourhoods {
         }
     }
 
-    /// The list of the k smallest of `distances`, leaving out position
-    /// `skip` (the row itself).
-    pub fn list_of(&self, distances: &[f32], skip: Option<usize>) -> Vec<f32> {
-        let mut list: Vec<f32> = Vec::with_capacity(self.k + 1);
-        for (j, &d) in distances.iter().enumerate() {
+    /// The list of the k smallest of `distances` (to the rows of `ids`),
+    /// leaving out position `skip` (the row itself).
+    pub fn list_of(&self, distances: &[f32], ids: &[u64], skip: Option<usize>) -> Vec<Near> {
+        let mut list = Vec::with_capacity(self.k + 1);
+        for (j, (&d, &id)) in distances.iter().zip(ids).enumerate() {
             if Some(j) != skip {
-                offer(&mut list, self.k, d);
+                offer(&mut list, self.k, d, id);
             }
         }
         list
     }
 
-    /// The lists of every row of `data`  #N by `dim` (row-major), by the
-    /// index's distance kernel. Each pair is measured once (the kernel is
+    /// The lists of every row of `data`  #N by `dim` (row-major; `ids`  #N),
+    /// by the index's distance kernel. Each pair is measured once (the kernel is
     /// symmetric, bit for bit) and offered to both rows; a list is the k
     /// smallest values whatever order they come in, so the result is the
     /// same as N single passes, on any number of threads.
-    pub fn build(metric: Metric, dim: usize, data: &[f32], k: usize, parallel: bool) -> Self {
+    pub fn build(
+        metric: Metric,
+        dim: usize,
+        data: &[f32],
+        ids: &[u64],
+        k: usize,
+        parallel: bool,
+    ) -> Self {
         let mut n = Neighbourhoods::new(k);
         let k = n.k;
         let rows = data.len() / dim.max(1);
         let row = |i: usize| &data[i * dim..(i + 1) * dim];
         // Tile `a` against every row from the tile on: pair (i, j), i < j,
         // is measured in the tile of i only.
-        let tile = |mut lists: Vec<Vec<f32>>, a: usize| {
+        let tile = |mut lists: Vec<Vec<Near>>, a: usize| {
             if lists.is_empty() {
                 lists = vec![Vec::new(); rows];
             }
@@ -102,19 +118,19 @@ impl Neighbourhoods {
                 let rj = row(j);
                 for i in own.clone().take_while(|&i| i < j) {
                     let d = kernel::distance(metric, row(i), rj);
-                    offer(&mut lists[i], k, d);
-                    offer(&mut lists[j], k, d);
+                    offer(&mut lists[i], k, d, ids[j]);
+                    offer(&mut lists[j], k, d, ids[i]);
                 }
             }
             lists
         };
-        let merge = |mut a: Vec<Vec<f32>>, b: Vec<Vec<f32>>| {
+        let merge = |mut a: Vec<Vec<Near>>, b: Vec<Vec<Near>>| {
             if a.is_empty() {
                 return b;
             }
             for (la, lb) in a.iter_mut().zip(b) {
-                for d in lb {
-                    offer(la, k, d);
+                for e in lb {
+                    offer(la, k, e.distance, e.id);
                 }
             }
             a
@@ -136,22 +152,22 @@ impl Neighbourhoods {
     }
 
     /// Appends a row's list (computed).
-    pub fn push(&mut self, list: Vec<f32>) {
+    pub fn push(&mut self, list: Vec<Near>) {
         self.scales.push(mean(&list));
         self.lists.push(list);
         self.built.push(true);
     }
 
-    /// Offers distance `d` to row `r`'s list (if computed); keeps its scale
-    /// current.
-    pub fn offer_to(&mut self, r: usize, d: f32) {
-        if self.built[r] && offer(&mut self.lists[r], self.k, d) {
+    /// Offers distance `d` to row `id` to row `r`'s list (if computed);
+    /// keeps its scale current.
+    pub fn offer_to(&mut self, r: usize, d: f32, id: u64) {
+        if self.built[r] && offer(&mut self.lists[r], self.k, d, id) {
             self.scales[r] = mean(&self.lists[r]);
         }
     }
 
     /// Replaces row `r`'s list; the row counts as computed from now on.
-    pub fn set(&mut self, r: usize, list: Vec<f32>) {
+    pub fn set(&mut self, r: usize, list: Vec<Near>) {
         self.scales[r] = mean(&list);
         self.lists[r] = list;
         if !self.built[r] {
@@ -165,7 +181,7 @@ impl Neighbourhoods {
     /// computed.
     pub fn holds(&self, r: usize, d: f32) -> bool {
         let list = &self.lists[r];
-        self.built[r] && (list.len() < self.k || list.last().is_some_and(|&last| d <= last))
+        self.built[r] && (list.len() < self.k || list.last().is_some_and(|last| d <= last.distance))
     }
 
     pub fn swap_remove(&mut self, r: usize) {
@@ -179,23 +195,29 @@ impl Neighbourhoods {
 
     pub fn memory_bytes(&self) -> usize {
         self.lists.capacity() * std::mem::size_of::<Vec<f32>>()
-            + self.lists.iter().map(|l| l.capacity() * 4).sum::<usize>()
+            + self
+                .lists
+                .iter()
+                .map(|l| l.capacity() * std::mem::size_of::<Near>())
+                .sum::<usize>()
             + self.scales.capacity() * 4
             + self.built.capacity()
     }
 }
 
-/// The lists of `targets` (rows of `data`  #N by `dim`), each against every
-/// other row: one pass over `data` per [`TILE`] targets, tiles over threads
-/// when `parallel`. The same lists as [`Neighbourhoods::build`] gives.
+/// The lists of `targets` (rows of `data`  #N by `dim`, `ids`  #N), each
+/// against every other row: one pass over `data` per [`TILE`] targets, tiles
+/// over threads when `parallel`. The same lists as [`Neighbourhoods::build`]
+/// gives.
 pub(crate) fn lists_of(
     metric: Metric,
     dim: usize,
     data: &[f32],
+    ids: &[u64],
     targets: &[usize],
     k: usize,
     parallel: bool,
-) -> Vec<Vec<f32>> {
+) -> Vec<Vec<Near>> {
     let k = k.max(1);
     let row = |i: usize| &data[i * dim..(i + 1) * dim];
     // Blocks of rows that stay in L2 while each target of the tile is
@@ -210,8 +232,9 @@ pub(crate) fn lists_of(
             for (list, &i) in lists.iter_mut().zip(own) {
                 kernel::block_f32(metric, rows_b, row(i), &mut out[..n]);
                 for (r, &d) in out[..n].iter().enumerate() {
-                    if b * block + r != i {
-                        offer(list, k, d);
+                    let j = b * block + r;
+                    if j != i {
+                        offer(list, k, d, ids[j]);
                     }
                 }
             }
@@ -225,24 +248,33 @@ pub(crate) fn lists_of(
     }
 }
 
-/// Inserts `d` into the ascending `list` of at most `k` entries if it is
-/// among the k smallest; returns whether the list changed.
-pub(crate) fn offer(list: &mut Vec<f32>, k: usize, d: f32) -> bool {
-    if list.len() == k && list.last().is_some_and(|&last| d >= last) {
+/// Inserts distance `d` (to row `id`) into the ascending `list` of at most
+/// `k` entries if it is among the k smallest; returns whether the list
+/// changed.
+pub(crate) fn offer(list: &mut Vec<Near>, k: usize, d: f32, id: u64) -> bool {
+    if list.len() == k && list.last().is_some_and(|last| d >= last.distance) {
         return false;
     }
-    let at = list.partition_point(|&x| x <= d);
-    list.insert(at, d);
+    let at = list.partition_point(|x| x.distance <= d);
+    list.insert(at, Near { distance: d, id });
     list.truncate(k);
     true
 }
 
-/// The mean of `list` (0 when empty), summed in f64.
-pub(crate) fn mean(list: &[f32]) -> f32 {
+/// The mean distance of `list` (0 when empty), summed in f64.
+pub(crate) fn mean(list: &[Near]) -> f32 {
     if list.is_empty() {
         return 0.0;
     }
-    (list.iter().map(|&d| d as f64).sum::<f64>() / list.len() as f64) as f32
+    (list.iter().map(|e| e.distance as f64).sum::<f64>() / list.len() as f64) as f32
+}
+
+/// The mean of plain distances (0 when empty), summed in f64.
+pub(crate) fn mean_of(distances: &[f32]) -> f32 {
+    if distances.is_empty() {
+        return 0.0;
+    }
+    (distances.iter().map(|&d| d as f64).sum::<f64>() / distances.len() as f64) as f32
 }
 
 #[cfg(test)]
@@ -252,17 +284,20 @@ mod tests {
     #[test]
     fn offer_keeps_the_k_smallest_in_order() {
         let mut l = Vec::new();
-        for d in [5.0, 1.0, 4.0, 2.0, 3.0, 0.5] {
-            offer(&mut l, 3, d);
+        for (i, d) in [5.0, 1.0, 4.0, 2.0, 3.0, 0.5].into_iter().enumerate() {
+            offer(&mut l, 3, d, i as u64);
         }
-        assert_eq!(l, vec![0.5, 1.0, 2.0]);
+        let d = |l: &[Near]| l.iter().map(|e| e.distance).collect::<Vec<_>>();
+        assert_eq!(d(&l), vec![0.5, 1.0, 2.0]);
+        assert_eq!(l.iter().map(|e| e.id).collect::<Vec<_>>(), vec![5, 1, 3]);
         assert!(
-            !offer(&mut l, 3, 2.0),
+            !offer(&mut l, 3, 2.0, 9),
             "a tie with the last changes nothing"
         );
-        assert!(offer(&mut l, 3, 1.5));
-        assert_eq!(l, vec![0.5, 1.0, 1.5]);
+        assert!(offer(&mut l, 3, 1.5, 9));
+        assert_eq!(d(&l), vec![0.5, 1.0, 1.5]);
         assert_eq!(mean(&l), 1.0);
         assert_eq!(mean(&[]), 0.0);
+        assert_eq!(mean_of(&[1.0, 2.0]), 1.5);
     }
 }

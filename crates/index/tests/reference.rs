@@ -377,6 +377,61 @@ fn reference_scale(model: &BTreeMap<u64, (u32, Vec<f32>)>, id: u64, k: usize) ->
 }
 
 #[test]
+fn radii_restored_from_a_checkpoint_after_deletes_and_inserts_are_the_exact_ones() {
+    // A node's lists checkpointed; then shapes deleted and added (as by
+    // other processes while this one was down); a new index of the current
+    // vectors takes the checkpoint: lists with a deleted shape among their
+    // nearest are pending, added shapes are offered to the rest, and once
+    // the pending ones are computed every scale is the exact one.
+    let mut rng = Rng(5);
+    let (d, k) = (12, 4);
+    let mut model: BTreeMap<u64, (u32, Vec<f32>)> = BTreeMap::new();
+    let mut old = Index::new(Metric::L1, d).unwrap();
+    for id in 0..80u64 {
+        let v = rng.vector(d);
+        old.insert(id, &v).unwrap();
+        model.insert(id, (0, v));
+    }
+    old.keep_neighbourhoods(k);
+    let checkpoint = old.neighbourhood_checkpoint().unwrap();
+    assert_eq!(checkpoint.rows.len(), 80);
+    assert!(checkpoint.rows.iter().all(|(_, l)| l.len() == k));
+    for id in [3u64, 17, 40, 41, 66] {
+        model.remove(&id);
+    }
+    for id in 100..110u64 {
+        model.insert(id, (0, rng.vector(d)));
+    }
+    let mut index = Index::new(Metric::L1, d).unwrap();
+    for (&id, (_, v)) in &model {
+        index.insert(id, v).unwrap();
+    }
+    let restored = index.restore_neighbourhoods(checkpoint.clone());
+    assert_eq!(restored.added, 10);
+    assert_eq!(restored.kept + restored.pending, model.len());
+    assert!(restored.pending >= 10, "the added rows are pending");
+    assert!(restored.kept > 40, "most lists kept: {restored:?}");
+    assert_eq!(index.neighbourhood_k(), None, "pending lists: not reported");
+    index.keep_neighbourhoods(k);
+    for &id in model.keys() {
+        let want = reference_scale(&model, id, k);
+        let got = index.neighbourhood_scale(id).unwrap();
+        assert!(
+            (got - want).abs() <= 1e-6 * want.max(1.0),
+            "{id}: {got} vs {want}"
+        );
+    }
+    // Unchanged vectors: everything kept, nothing to compute.
+    let mut same = Index::new(Metric::L1, d).unwrap();
+    for id in 0..80u64 {
+        same.insert(id, old.get(id).unwrap()).unwrap();
+    }
+    let r = same.restore_neighbourhoods(checkpoint);
+    assert_eq!((r.kept, r.pending, r.added), (80, 0, 0));
+    assert_eq!(same.neighbourhood_scale(7), old.neighbourhood_scale(7));
+}
+
+#[test]
 fn a_build_in_steps_between_updates_ends_with_the_exact_scales() {
     // What a query node does at start: the lists planned, computed a few
     // rows at a time while shapes come and go; no scale is reported until

@@ -109,6 +109,7 @@ fn handler(method: &str, path: &str) -> axum::routing::MethodRouter<Arc<AppState
         ("GET", "/vocabulary") => get(routes::vocabulary),
         ("POST", "/vocabulary/retrain") => post(routes::retrain),
         ("GET", "/health") => get(routes::health),
+        ("GET", "/ready") => get(routes::ready),
         ("GET", "/metrics") => get(routes::metrics),
         ("GET", "/openapi.json") => get(openapi::openapi),
         ("GET", "/shapes/{id}/thumbnail.png") => get(web::thumbnail),

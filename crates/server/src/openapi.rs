@@ -39,6 +39,7 @@ use crate::{routes, views, web};
         routes::retrain,
         routes::vocabulary,
         routes::health,
+        routes::ready,
         routes::metrics,
         openapi,
         web::thumbnail,
@@ -97,6 +98,7 @@ pub const ROUTES: &[(&str, &str)] = &[
     ("GET", "/vocabulary"),
     ("POST", "/vocabulary/retrain"),
     ("GET", "/health"),
+    ("GET", "/ready"),
     ("GET", "/metrics"),
     ("GET", "/openapi.json"),
     ("GET", "/shapes/{id}/thumbnail.png"),
@@ -139,6 +141,7 @@ pub enum Access {
 /// applies).
 pub fn access(method: &str, path: &str) -> Access {
     let public = path == "/health"
+        || path == "/ready"
         || (method == "GET"
             && (path == "/"
                 || path == "/app.js"

@@ -652,6 +652,22 @@ pub async fn health(State(s): State<SharedState>) -> Json<Health> {
     })
 }
 
+/// Readiness, for a load balancer's probe: `/health`'s body, answered 200
+/// when `ready` and 503 otherwise (starting: the neighbourhood radii are
+/// being computed; degraded: the store is away or the feed is stuck).
+#[utoipa::path(get, path = "/ready", tag = "operations", responses(
+    (status = 200, description = "ready: ranking like every started node", body = Health),
+    (status = 503, description = "not ready (starting or degraded)", body = Health)))]
+pub async fn ready(state: State<SharedState>) -> Response {
+    let Json(h) = health(state).await;
+    let status = if h.ready {
+        StatusCode::OK
+    } else {
+        StatusCode::SERVICE_UNAVAILABLE
+    };
+    (status, Json(h)).into_response()
+}
+
 /// Prometheus metrics (text exposition format).
 #[utoipa::path(get, path = "/metrics", tag = "operations",
     responses((status = 200, description = "Prometheus text", content_type = "text/plain")))]

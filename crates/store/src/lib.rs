@@ -73,6 +73,9 @@ pub fn open_store(
     }
 }
 
+/// Bytes per stored piece of a radii checkpoint ([`Store::put_radii`]).
+pub const RADII_CHUNK: usize = 4 << 20;
+
 /// Why a store operation failed.
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
@@ -319,8 +322,14 @@ pub trait Store: Send + Sync {
         version: VocabularyVersion,
         batch: &[(ShapeId, Encoding)],
     ) -> Result<()>;
-    /// Removes the encodings of every version but `keep`; returns how many.
+    /// Removes the encodings (and radii checkpoints) of every version but
+    /// `keep`; returns how many encodings.
     fn retain_encodings(&self, keep: Option<VocabularyVersion>) -> Result<usize>;
+    /// Replaces the neighbourhood radii checkpoint of vocabulary `version`
+    /// (bytes the library encodes; any size, written atomically).
+    fn put_radii(&self, version: VocabularyVersion, data: &[u8]) -> Result<()>;
+    /// The radii checkpoint last put for `version`.
+    fn radii(&self, version: VocabularyVersion) -> Result<Option<Vec<u8>>>;
 
     // ---- vocabularies ----
 

@@ -35,6 +35,8 @@ pub struct SledStore {
     upload_refs: sled::Tree,
     tasks: sled::Tree,
     thumbnails: sled::Tree,
+    /// Radii checkpoints: (version, piece) → bytes.
+    radii: sled::Tree,
 }
 
 /// Encoded sizes of one shape's values, in bytes.
@@ -143,6 +145,9 @@ impl SledStore {
             // Added without a schema change: stores written before simply
             // have no thumbnails (the server renders missing ones on demand).
             thumbnails: tree("thumbnails")?,
+            // Added without a schema change too: no checkpoint, radii
+            // computed at start.
+            radii: tree("radii")?,
             path,
             options,
             db,
@@ -538,11 +543,53 @@ impl Store for SledStore {
                 n += 1;
             }
         }
-        if n > 0 {
+        let mut r = sled::Batch::default();
+        let mut pieces = 0;
+        for key in self.radii.iter().keys() {
+            let key = key?;
+            let version = key
+                .get(..4)
+                .and_then(|v| <[u8; 4]>::try_from(v).ok())
+                .map(u32::from_be_bytes);
+            if version != keep {
+                r.remove(key);
+                pieces += 1;
+            }
+        }
+        if pieces > 0 {
+            self.radii.apply_batch(r)?;
+        }
+        if n > 0 || pieces > 0 {
             self.encodings.apply_batch(b)?;
             self.flush()?;
         }
         Ok(n)
+    }
+
+    fn put_radii(&self, version: VocabularyVersion, data: &[u8]) -> Result<()> {
+        // One batch: the old pieces go and the new come at once.
+        let mut b = sled::Batch::default();
+        for key in self.radii.scan_prefix(version.to_be_bytes()).keys() {
+            b.remove(key?);
+        }
+        for (i, piece) in data.chunks(crate::RADII_CHUNK).enumerate() {
+            let mut key = version.to_be_bytes().to_vec();
+            key.extend_from_slice(&(i as u32).to_be_bytes());
+            b.insert(key, piece);
+        }
+        self.radii.apply_batch(b)?;
+        self.flush()
+    }
+
+    fn radii(&self, version: VocabularyVersion) -> Result<Option<Vec<u8>>> {
+        let mut data = Vec::new();
+        let mut any = false;
+        for item in self.radii.scan_prefix(version.to_be_bytes()) {
+            let (_, v) = item?;
+            data.extend_from_slice(&v);
+            any = true;
+        }
+        Ok(any.then_some(data))
     }
 
     fn next_vocabulary_version(&self) -> Result<VocabularyVersion> {

@@ -382,9 +382,27 @@ fn vocabulary_versions_encodings_and_the_current_pointer(backend: Backend) {
         })
         .unwrap();
     assert_eq!(seen, vec![(1, encoding(1, 8)), (2, encoding(2, 8))]);
+    // Radii checkpoints: per version, any size (in pieces), replaced whole.
+    assert_eq!(store.radii(v1).unwrap(), None);
+    let big: Vec<u8> = (0..(heatseek_store::RADII_CHUNK * 2 + 123))
+        .map(|i| (i * 7 % 251) as u8)
+        .collect();
+    store.put_radii(v1, &big).unwrap();
+    store.put_radii(v2, b"of v2").unwrap();
+    drop(store);
+    let store = backend.open();
+    assert_eq!(store.radii(v1).unwrap().as_deref(), Some(&big[..]));
+    store.put_radii(v1, b"smaller").unwrap();
+    assert_eq!(store.radii(v1).unwrap().as_deref(), Some(&b"smaller"[..]));
     assert_eq!(store.retain_encodings(Some(v1)).unwrap(), 1);
     assert_eq!(store.encoding(v2, 1).unwrap(), None);
     assert_eq!(store.encoding(v1, 2).unwrap().unwrap(), encoding(2, 8));
+    assert_eq!(
+        store.radii(v2).unwrap(),
+        None,
+        "other versions' go with their encodings"
+    );
+    assert_eq!(store.radii(v1).unwrap().as_deref(), Some(&b"smaller"[..]));
 }
 
 fn an_upload_over_the_limit_is_refused_and_nothing_is_stored(backend: Backend) {

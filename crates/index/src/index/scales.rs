@@ -1,9 +1,32 @@
 //! The neighbourhood radii an [`Index`] keeps (see
 //! [`crate::neighbourhood`]): built at once or in steps, and read.
 
+use std::collections::HashSet;
+
 use super::{Hit, Index, NeighbourhoodLists, PARALLEL_MIN_ENTRIES};
-use crate::neighbourhood::{self, Neighbourhoods};
+use crate::neighbourhood::{self, Near, Neighbourhoods};
 use crate::{Filter, IndexError};
+
+/// Complete neighbourhood lists as they stood, to persist and restore
+/// ([`Index::neighbourhood_checkpoint`], [`Index::restore_neighbourhoods`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct NeighbourhoodCheckpoint {
+    pub k: usize,
+    /// (id, its list: ascending distances to the ids of its nearest).
+    pub rows: Vec<(u64, Vec<Near>)>,
+}
+
+/// What [`Index::restore_neighbourhoods`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Restored {
+    /// Lists taken as they were.
+    pub kept: usize,
+    /// Lists left to compute: their rows had a shape deleted since among
+    /// their nearest, or were added since.
+    pub pending: usize,
+    /// Rows added since the checkpoint (offered to the kept lists).
+    pub added: usize,
+}
 
 impl Index {
     /// Keeps, from now on, every row's distances to its `k` nearest other
@@ -33,6 +56,7 @@ impl Index {
                     self.metric,
                     self.dim,
                     &self.data,
+                    &self.ids,
                     k,
                     parallel,
                 ));
@@ -83,7 +107,15 @@ impl Index {
             .filter_map(|id| self.rows.get(id).map(|&r| (*id, r)))
             .unzip();
         let parallel = self.data.len() >= PARALLEL_MIN_ENTRIES / 16;
-        let lists = neighbourhood::lists_of(self.metric, self.dim, &self.data, &rows, k, parallel);
+        let lists = neighbourhood::lists_of(
+            self.metric,
+            self.dim,
+            &self.data,
+            &self.ids,
+            &rows,
+            k,
+            parallel,
+        );
         NeighbourhoodLists {
             generation: self.generation,
             k,
@@ -166,6 +198,66 @@ impl Index {
             .take(k)
             .map(|h| h.distance)
             .collect();
-        Some(neighbourhood::mean(&list))
+        Some(neighbourhood::mean_of(&list))
+    }
+
+    /// The complete lists (None while a build is pending or without
+    /// neighbourhoods), in row order.
+    pub fn neighbourhood_checkpoint(&self) -> Option<NeighbourhoodCheckpoint> {
+        let n = self.complete_neighbourhoods()?;
+        Some(NeighbourhoodCheckpoint {
+            k: n.k,
+            rows: self
+                .ids
+                .iter()
+                .copied()
+                .zip(n.lists.iter().cloned())
+                .collect(),
+        })
+    }
+
+    /// Keeps neighbourhoods of `checkpoint.k` from a checkpoint of this
+    /// index's vectors taken earlier (the same vectors per id): a list is
+    /// kept as it was unless a shape deleted since is in it (then it is
+    /// pending, as is every row added since); each row added since is
+    /// offered to the kept lists now (one pass over the rows each). The
+    /// pending lists are computed as after [`Index::plan_neighbourhoods`];
+    /// once they are, every list is the exact one.
+    pub fn restore_neighbourhoods(&mut self, checkpoint: NeighbourhoodCheckpoint) -> Restored {
+        let k = checkpoint.k.max(1);
+        let mut n = Neighbourhoods::planned(k, self.len());
+        let mut report = Restored::default();
+        let mut seen = HashSet::with_capacity(checkpoint.rows.len());
+        for (id, list) in checkpoint.rows {
+            seen.insert(id);
+            let Some(&r) = self.rows.get(&id) else {
+                continue;
+            };
+            let intact = list.len() <= k
+                && list
+                    .iter()
+                    .all(|e| e.id != id && self.rows.contains_key(&e.id))
+                && list.windows(2).all(|w| w[0].distance <= w[1].distance);
+            if intact && !n.built[r] {
+                n.set(r, list);
+                report.kept += 1;
+            }
+        }
+        let added: Vec<usize> = (0..self.len())
+            .filter(|&r| !seen.contains(&self.ids[r]))
+            .collect();
+        report.added = added.len();
+        for r in added {
+            // (added rows stay pending, so this reaches kept lists only)
+            let distances = self.distances_to(&self.data[r * self.dim..(r + 1) * self.dim]);
+            for (j, &d) in distances.iter().enumerate() {
+                if j != r {
+                    n.offer_to(j, d, self.ids[r]);
+                }
+            }
+        }
+        report.pending = n.pending;
+        self.neighbourhoods = Some(n);
+        report
     }
 }

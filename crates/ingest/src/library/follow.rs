@@ -369,6 +369,10 @@ impl Library {
             ms = format!("{:.1}", started.elapsed().as_secs_f64() * 1e3),
             "followed a vocabulary switch made by another process"
         );
+        // (the process that switched may hold no index: a worker)
+        if let Err(e) = self.checkpoint_radii() {
+            tracing::warn!(error = %e, "the new vocabulary's radii could not be checkpointed");
+        }
         Ok(())
     }
 }

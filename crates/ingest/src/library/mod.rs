@@ -18,6 +18,7 @@
 //! | `retrain.rs` | a new vocabulary and the atomic switch |
 //! | `radii.rs` | the neighbourhood radii built in steps, which ranking answered |
 
+mod checkpoint;
 mod commit;
 mod follow;
 mod radii;

@@ -11,6 +11,8 @@
 //! meanwhile. A vocabulary switch computes the new version's radii before it
 //! switches, outside the writer lock, so that the old version keeps ranking
 //! scaled until then.
+//!
+//! Complete radii are checkpointed into the store ([`super::checkpoint`]).
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -169,6 +171,9 @@ pub fn spawn_radii_builder(library: &Arc<Library>) -> std::io::Result<std::threa
                         s = format!("{:.1}", started.elapsed().as_secs_f64()),
                         "neighbourhood radii complete: BoF and SS-BoF rank scaled"
                     );
+                    if let Err(e) = library.checkpoint_radii() {
+                        tracing::warn!(error = %e, "the radii could not be checkpointed");
+                    }
                     return;
                 }
                 library.build_radii_step();

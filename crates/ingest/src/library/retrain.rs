@@ -250,6 +250,11 @@ impl Library {
             }
         }
         hook("switched");
+        if self.indexes {
+            if let Err(e) = self.checkpoint_radii() {
+                tracing::warn!(error = %e, "the new vocabulary's radii could not be checkpointed");
+            }
+        }
         // Old versions' encodings are no longer read.
         self.store.retain_encodings(Some(version))?;
         Ok(record)

@@ -237,6 +237,8 @@ pub(super) fn load(
             store.flush()?;
         }
         if let (Some(bof), Some(ssbof)) = (&mut snap.bof, &mut snap.ssbof) {
+            // The stored checkpoint's radii, then only what it lacks.
+            super::checkpoint::restore(&**store, v.version, ranking, bof, ssbof)?;
             finish_indexes(bof, ssbof, ranking, build_now);
         }
     }

@@ -551,7 +551,23 @@ fn ranking_compares_normalized_bags_and_expands_the_query() {
     let later = served.similar(q, Method::Bof, ids.len(), None).unwrap();
     assert_eq!(later.ranking, got.ranking);
     assert_eq!(later.matches, got.matches);
+    // Checkpointed, a later start takes the radii instead of computing
+    // them: scaled at once, the same ranking.
+    assert!(served.checkpoint_radii().unwrap());
     drop(served);
+    let restarted = {
+        let store: Arc<dyn Store> =
+            Arc::new(SledStore::open(&path, StoreOptions::default()).expect("store"));
+        Library::open_serving(store, params(), vocabulary_params(), ranking.clone())
+            .expect("library")
+    };
+    assert_eq!(restarted.radii_pending(), 0);
+    let again = restarted.similar(q, Method::Bof, ids.len(), None).unwrap();
+    assert_eq!(
+        (again.ranking, again.matches),
+        (later.ranking, later.matches)
+    );
+    drop(restarted);
 }
 
 #[test]

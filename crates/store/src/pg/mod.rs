@@ -199,6 +199,14 @@ impl Store for PgStore {
         shapes::retain_encodings(self, keep)
     }
 
+    fn put_radii(&self, version: VocabularyVersion, data: &[u8]) -> Result<()> {
+        shapes::put_radii(self, version, data)
+    }
+
+    fn radii(&self, version: VocabularyVersion) -> Result<Option<Vec<u8>>> {
+        shapes::radii(self, version)
+    }
+
     fn next_vocabulary_version(&self) -> Result<VocabularyVersion> {
         vocabularies::next_vocabulary_version(self)
     }

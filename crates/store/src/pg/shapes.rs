@@ -179,10 +179,59 @@ pub(super) fn put_encodings(
 pub(super) fn retain_encodings(store: &PgStore, keep: Option<VocabularyVersion>) -> Result<usize> {
     store.pool.run(move |c| {
         let n = match keep {
-            Some(v) => c.execute("DELETE FROM encodings WHERE version <> $1", &[&(v as i32)])?,
-            None => c.execute("DELETE FROM encodings", &[])?,
+            Some(v) => {
+                c.execute("DELETE FROM radii WHERE version <> $1", &[&(v as i32)])?;
+                c.execute("DELETE FROM encodings WHERE version <> $1", &[&(v as i32)])?
+            }
+            None => {
+                c.execute("DELETE FROM radii", &[])?;
+                c.execute("DELETE FROM encodings", &[])?
+            }
         };
         Ok(n as usize)
+    })
+}
+
+/// How long writing or reading a radii checkpoint may take (hundreds of
+/// megabytes at a million shapes).
+const RADII_WAIT: std::time::Duration = std::time::Duration::from_secs(600);
+
+pub(super) fn put_radii(store: &PgStore, version: VocabularyVersion, data: &[u8]) -> Result<()> {
+    let pieces: Vec<Vec<u8>> = data
+        .chunks(crate::RADII_CHUNK)
+        .map(<[u8]>::to_vec)
+        .collect();
+    store.pool.run_within(RADII_WAIT, move |c| {
+        let mut tx = c.transaction()?;
+        // Two nodes replacing the checkpoint at once: one after the other.
+        tx.execute(
+            "SELECT pg_advisory_xact_lock($1)",
+            &[&super::store::LOCK_RADII],
+        )?;
+        tx.execute("DELETE FROM radii WHERE version = $1", &[&(version as i32)])?;
+        let put = tx.prepare("INSERT INTO radii (version, piece, data) VALUES ($1, $2, $3)")?;
+        for (i, p) in pieces.iter().enumerate() {
+            tx.execute(&put, &[&(version as i32), &(i as i32), p])?;
+        }
+        commit(tx)?;
+        Ok(())
+    })
+}
+
+pub(super) fn radii(store: &PgStore, version: VocabularyVersion) -> Result<Option<Vec<u8>>> {
+    store.pool.run_within(RADII_WAIT, move |c| {
+        let rows = c.query(
+            "SELECT data FROM radii WHERE version = $1 ORDER BY piece",
+            &[&(version as i32)],
+        )?;
+        if rows.is_empty() {
+            return Ok(None);
+        }
+        let mut data = Vec::new();
+        for r in &rows {
+            data.extend_from_slice(r.get::<_, &[u8]>(0));
+        }
+        Ok(Some(data))
     })
 }
 

@@ -13,6 +13,7 @@ use crate::{Result, StoreError, StoreOptions, TaskId};
 const MIGRATIONS: &[&str] = &[
     include_str!("../../../../migrations/postgres/0001_init.sql"),
     include_str!("../../../../migrations/postgres/0002_bad_day.sql"),
+    include_str!("../../../../migrations/postgres/0003_radii.sql"),
 ];
 
 /// The PostgreSQL schema this build writes.
@@ -22,6 +23,8 @@ pub const PG_SCHEMA_VERSION: u32 = MIGRATIONS.len() as u32;
 pub(super) const LOCK_MIGRATE: i64 = 0x6865_6174_0001;
 pub(super) const LOCK_FEED: i64 = 0x6865_6174_0002;
 pub(super) const LOCK_RETRAIN: i64 = 0x6865_6174_0003;
+/// Held while a radii checkpoint is replaced (nodes write theirs at once).
+pub(super) const LOCK_RADII: i64 = 0x6865_6174_0004;
 
 /// Rows per page of a scan: summaries are large (up to ~200 KiB), records
 /// and encodings small.
