@@ -29,6 +29,7 @@ ORDER = [
     "heatseek-spectral",
     "heatseek-descriptor",
     "heatseek-render",
+    "heatseek-extrinsic",
     "heatseek-store",
     "heatseek-index",
     "heatseek-ingest",

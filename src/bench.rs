@@ -22,6 +22,9 @@ pub enum Bench {
     Eigen(EigenArgs),
     /// Record sizes, re-encoding rate and index load time of a store.
     Store(crate::bench_store::StoreArgs),
+    /// Class retrieval of the extrinsic descriptors (D2, depth buffer,
+    /// spherical harmonics) and their fusions with given distances.
+    Extrinsic(crate::bench_extrinsic::ExtrinsicArgs),
 }
 
 #[derive(clap::Args)]
@@ -72,6 +75,7 @@ pub fn run(bench: &Bench) -> anyhow::Result<ExitCode> {
     match bench {
         Bench::Eigen(args) => eigen(args),
         Bench::Store(args) => crate::bench_store::run(args),
+        Bench::Extrinsic(args) => crate::bench_extrinsic::run(args),
     }
 }
 

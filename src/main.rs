@@ -24,6 +24,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod bench;
+mod bench_extrinsic;
 mod bench_store;
 mod benchmark_cmd;
 mod config;

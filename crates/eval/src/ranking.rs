@@ -1,5 +1,6 @@
 //! Scores of ranked lists: average precision, nearest neighbour, first and
-//! second tier (the SHREC measures).
+//! second tier, discounted cumulative gain (the SHREC and Princeton Shape
+//! Benchmark measures, Shilane et al. 2004).
 
 /// The scores of one query.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
@@ -13,6 +14,9 @@ pub struct QueryScores {
     pub first_tier: f64,
     /// Relevant items among the first 2C, divided by C.
     pub second_tier: f64,
+    /// Discounted cumulative gain (Shilane et al. 2004): Σ G_i / log₂ i over
+    /// the ranks i ≥ 2 plus G_1, divided by its value for a perfect list.
+    pub dcg: f64,
     /// 1-based rank of the first relevant item.
     pub first_relevant_rank: usize,
 }
@@ -25,6 +29,7 @@ pub struct RankingScores {
     pub nearest_neighbour: f64,
     pub first_tier: f64,
     pub second_tier: f64,
+    pub dcg: f64,
 }
 
 /// Scores a ranked list. Input: the relevance of each database item in rank
@@ -38,9 +43,18 @@ pub fn query_scores(ranked_relevance: &[bool]) -> Option<QueryScores> {
     let mut found = 0usize;
     let mut ap = 0.0;
     let mut first = 0;
+    let gain = |rank: usize| {
+        if rank == 0 {
+            1.0
+        } else {
+            1.0 / ((rank + 1) as f64).log2()
+        }
+    };
+    let mut dcg = 0.0;
     for (rank, &r) in ranked_relevance.iter().enumerate() {
         if r {
             found += 1;
+            dcg += gain(rank);
             ap += found as f64 / (rank + 1) as f64;
             if first == 0 {
                 first = rank + 1;
@@ -55,6 +69,7 @@ pub fn query_scores(ranked_relevance: &[bool]) -> Option<QueryScores> {
         nearest_neighbour: if ranked_relevance[0] { 1.0 } else { 0.0 },
         first_tier: within(c),
         second_tier: within(2 * c),
+        dcg: dcg / (0..c).map(gain).sum::<f64>(),
         first_relevant_rank: first,
     })
 }
@@ -68,6 +83,7 @@ pub fn ranking_scores<'a>(lists: impl IntoIterator<Item = &'a [bool]>) -> Rankin
         s.nearest_neighbour += q.nearest_neighbour;
         s.first_tier += q.first_tier;
         s.second_tier += q.second_tier;
+        s.dcg += q.dcg;
     }
     if s.queries > 0 {
         let n = s.queries as f64;
@@ -75,6 +91,7 @@ pub fn ranking_scores<'a>(lists: impl IntoIterator<Item = &'a [bool]>) -> Rankin
         s.nearest_neighbour /= n;
         s.first_tier /= n;
         s.second_tier /= n;
+        s.dcg /= n;
     }
     s
 }
@@ -104,6 +121,9 @@ mod tests {
         assert_eq!(q.first_tier, 0.5);
         assert_eq!(q.second_tier, 1.0);
         assert_eq!(q.first_relevant_rank, 2);
+        // DCG = (1/log₂2 + 1/log₂4) / (1 + 1/log₂2) = 1.5 / 2.
+        assert!((q.dcg - 0.75).abs() < 1e-12);
+        assert_eq!(query_scores(&perfect).unwrap().dcg, 1.0);
         assert!(query_scores(&[false, false]).is_none());
         let all = ranking_scores([
             &perfect[..],
