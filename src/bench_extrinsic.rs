@@ -84,7 +84,7 @@ pub fn run(args: &ExtrinsicArgs) -> anyhow::Result<ExitCode> {
         .with_context(|| format!("reading {}", args.list.display()))?;
     let listed: Vec<(String, String)> = text
         .lines()
-        .filter(|l| !l.trim().is_empty() && !l.starts_with("path"))
+        .filter(|l| !l.trim().is_empty() && !l.starts_with("path\t") && !l.starts_with("file\t"))
         .filter_map(|l| {
             let mut c = l.split('\t');
             Some((c.next()?.to_string(), c.next()?.trim().to_string()))
@@ -215,6 +215,43 @@ pub fn run(args: &ExtrinsicArgs) -> anyhow::Result<ExitCode> {
                 format!("{}+{} adaptive", methods[e].0, methods[x].0),
                 adaptive,
             ));
+            let pair = |f: &dyn Fn(f64, f64) -> f64| -> Matrix {
+                (0..n)
+                    .map(|i| (0..n).map(|j| f(a[i][j], b[i][j])).collect())
+                    .collect()
+            };
+            for alpha in [1.5, 2.0, 3.0] {
+                fused.push((
+                    format!("min({}·{alpha}, {})", methods[e].0, methods[x].0),
+                    pair(&|s, t| (alpha * s).min(t)),
+                ));
+            }
+            for w in [0.1, 0.25, 0.5] {
+                fused.push((
+                    format!("{}·{w}+{}", methods[e].0, methods[x].0),
+                    pair(&|s, t| w * s + t),
+                ));
+            }
+            fused.push((
+                format!("min({}, {})", methods[e].0, methods[x].0),
+                pair(&|s, t| s.min(t)),
+            ));
+            // Similarities exp(−d²) summed: a soft "either finds it close".
+            fused.push((
+                format!("soft-or({}, {})", methods[e].0, methods[x].0),
+                pair(&|s, t| -((-s * s).exp() + (-t * t).exp())),
+            ));
+            for (kk, power) in [(10, 1.0), (10, 2.0), (5, 2.0)] {
+                fused.push((
+                    format!("{}+{} adaptive-cc{kk}^{power}", methods[e].0, methods[x].0),
+                    adaptive_clustering(a, b, kk, power),
+                ));
+            }
+            let near = adaptive_near(a, b, 5);
+            fused.push((
+                format!("{}+{} adaptive-5", methods[e].0, methods[x].0),
+                near,
+            ));
         }
     }
     for x in 0..extrinsic {
@@ -326,6 +363,74 @@ fn adaptive_fusion(a: &Matrix, b: &Matrix, k: usize) -> Matrix {
     (0..a.len())
         .map(|q| {
             let (wa, wb) = (separation(a, q), separation(b, q));
+            let s = (wa + wb).max(f64::MIN_POSITIVE);
+            (0..a.len())
+                .map(|j| (wa * a[q][j] + wb * b[q][j]) / s)
+                .collect()
+        })
+        .collect()
+}
+
+/// Per-query weights from how tightly each descriptor's nearest `k` of the
+/// query hold together: the fraction of ordered pairs (b, c) of them with c
+/// among b's own nearest `k` (the local clustering of the k-NN graph),
+/// raised to `power`. A descriptor that sees a class around the query sees
+/// its members near each other too; one that sees noise does not.
+fn adaptive_clustering(a: &Matrix, b: &Matrix, k: usize, power: f64) -> Matrix {
+    let knn = |m: &Matrix| -> Vec<Vec<usize>> {
+        (0..m.len())
+            .map(|q| {
+                let mut order: Vec<usize> = (0..m.len()).filter(|&j| j != q).collect();
+                order.sort_by(|&x, &y| m[q][x].total_cmp(&m[q][y]).then(x.cmp(&y)));
+                order.truncate(k);
+                order
+            })
+            .collect()
+    };
+    let clustering = |nn: &Vec<Vec<usize>>, q: usize| {
+        let n = &nn[q];
+        let mut hits = 0usize;
+        for &x in n {
+            for &y in n {
+                if x != y && nn[x].contains(&y) {
+                    hits += 1;
+                }
+            }
+        }
+        let pairs = (n.len() * n.len().saturating_sub(1)).max(1);
+        (hits as f64 / pairs as f64).powf(power)
+    };
+    let (na, nb) = (knn(a), knn(b));
+    (0..a.len())
+        .map(|q| {
+            let (wa, wb) = (clustering(&na, q), clustering(&nb, q));
+            let s = wa + wb;
+            let (wa, wb) = if s > 0.0 {
+                (wa / s, wb / s)
+            } else {
+                (0.5, 0.5)
+            };
+            (0..a.len()).map(|j| wa * a[q][j] + wb * b[q][j]).collect()
+        })
+        .collect()
+}
+
+/// Per-query weights from the query's own score curve (after Zheng et
+/// al., CVPR 2015, query-adaptive late fusion): a descriptor whose `k`
+/// nearest stand out from the rest (a small mean of the `k` nearest against
+/// the median) gets w = 1 − near/median, one whose curve is flat about 0.
+fn adaptive_near(a: &Matrix, b: &Matrix, k: usize) -> Matrix {
+    let weight = |m: &Matrix, q: usize| {
+        let mut row: Vec<f64> = (0..m.len()).filter(|&j| j != q).map(|j| m[q][j]).collect();
+        row.sort_by(f64::total_cmp);
+        let k = k.min(row.len()).max(1);
+        let near = row[..k].iter().sum::<f64>() / k as f64;
+        let median = row[row.len() / 2].max(f64::MIN_POSITIVE);
+        (1.0 - near / median).clamp(0.0, 1.0)
+    };
+    (0..a.len())
+        .map(|q| {
+            let (wa, wb) = (weight(a, q), weight(b, q));
             let s = (wa + wb).max(f64::MIN_POSITIVE);
             (0..a.len())
                 .map(|j| (wa * a[q][j] + wb * b[q][j]) / s)

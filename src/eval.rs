@@ -363,6 +363,7 @@ fn method_title(m: Method) -> &'static str {
         Method::Ssbof => "SS-BoF",
         Method::Bof => "BoF",
         Method::Shapedna => "Shape DNA",
+        Method::Extrinsic => "Extrinsic (depth buffer)",
     }
 }
 

@@ -160,6 +160,7 @@ fn upload_retrain_search_delete_and_restart() {
                 "eigen",
                 "signature",
                 "thumbnail",
+                "extrinsic",
                 "summary"
             ]
         );
@@ -219,6 +220,20 @@ fn upload_retrain_search_delete_and_restart() {
     let dna = get(&server.url(&format!("/shapes/{capsule_id}/similar?method=shapedna&k=3"))).json();
     assert_eq!(dna["method"], "shapedna");
     assert_eq!(dna["matches"].as_array().unwrap().len(), 3);
+    // The extrinsic descriptor needs no vocabulary either: the model's
+    // overall form, computed at ingest.
+    let ext = get(&server.url(&format!(
+        "/shapes/{capsule_id}/similar?method=extrinsic&k=3"
+    )))
+    .json();
+    assert_eq!(ext["method"], "extrinsic", "{ext}");
+    assert_eq!(ext["matches"].as_array().unwrap().len(), 3);
+    assert_eq!(ext["ranking"]["scaled"], false);
+    assert!(ext["matches"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|m| m["id"] != capsule_id));
     let voc = get(&server.url("/vocabulary")).json();
     assert!(voc["current"].is_null());
     assert_eq!(voc["shapes"], 30);

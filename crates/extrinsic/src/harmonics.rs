@@ -22,6 +22,13 @@ pub struct HarmonicParams {
     pub spheres: usize,
     /// Frequencies l = 0..`bands` (the paper: 16).
     pub bands: usize,
+    /// Width (σ, grid units) of the Gaussian that smooths the surface.
+    pub blur: f64,
+    /// Samples along a sphere's equator (half as many from pole to pole).
+    pub ring_samples: usize,
+    /// The surface as a 0/1 occupancy of the grid's cells before the blur
+    /// (the paper's rasterization), rather than its area per cell.
+    pub occupancy: bool,
 }
 
 impl Default for HarmonicParams {
@@ -30,6 +37,9 @@ impl Default for HarmonicParams {
             grid: 64,
             spheres: 32,
             bands: 16,
+            blur: 1.0,
+            ring_samples: 64,
+            occupancy: true,
         }
     }
 }
@@ -89,7 +99,11 @@ pub fn spherical_harmonic_descriptor(
             }
         }
     }
-    blur(&mut grid, g, 1.0);
+    if params.occupancy {
+        grid.iter_mut()
+            .for_each(|v| *v = if *v > 0.0 { 1.0 } else { 0.0 });
+    }
+    blur(&mut grid, g, params.blur.clamp(0.25, 8.0));
 
     let sample = |p: [f64; 3]| -> f64 {
         let q = p.map(|x| x + half - 0.5);
@@ -113,7 +127,8 @@ pub fn spherical_harmonic_descriptor(
     };
 
     let bands = params.bands.clamp(1, 64);
-    let (n_theta, n_phi) = (2 * bands.max(16), 4 * bands.max(16));
+    let n_phi = params.ring_samples.clamp(4 * bands, 1024) / 2 * 2;
+    let n_theta = n_phi / 2;
     let thetas: Vec<f64> = (0..n_theta)
         .map(|j| std::f64::consts::PI * (j as f64 + 0.5) / n_theta as f64)
         .collect();
@@ -165,7 +180,12 @@ pub fn spherical_harmonic_descriptor(
                 // f_{l,−m} has the magnitude of f_{lm} for a real function.
                 energy += if m == 0 { e } else { 2.0 * e };
             }
-            out.push(energy.sqrt());
+            // ×r: the L2 norm of the 3D function is ∫ ‖f(r)‖² r² dr, so that
+            // the descriptor's L2 distance bounds the distance of the two
+            // functions under the best rotation from below (Kazhdan et al.,
+            // Sec. 4); without it the outer spheres, where a surface crosses
+            // a smaller solid angle, count for little.
+            out.push(energy.sqrt() * r);
         }
     }
     let sum: f64 = out.iter().sum();
@@ -285,6 +305,7 @@ mod tests {
             grid: 32,
             spheres: 16,
             bands: 8,
+            ..Default::default()
         };
         let m = capsule(0.5, 3.0, 3);
         let turned = transformed(&m, rotation([0.3, 1.0, 0.2], 1.3), 4.0, [1.0, 2.0, 3.0]);

@@ -30,9 +30,9 @@ pub use library::{
     QueryVectors, RankingInfo, SearchResult, StuckChange, DUPLICATE_TOLERANCE,
 };
 pub use pipeline::{
-    check_model, check_size, load_model, process, process_loaded, reencode, solve_verified, Loaded,
-    PipelineParams, Processed, EIGEN_INTRINSIC_FALLBACKS, EIGEN_RETRIES, EIGEN_UNVERIFIED,
-    FALLBACK_ATTEMPT_OFFSET,
+    check_model, check_size, extrinsic_descriptor, load_model, process, process_loaded, reencode,
+    solve_verified, Loaded, PipelineParams, Processed, EIGEN_INTRINSIC_FALLBACKS, EIGEN_RETRIES,
+    EIGEN_UNVERIFIED, EXTRINSIC_KIND, EXTRINSIC_VALUES, FALLBACK_ATTEMPT_OFFSET,
 };
 pub use ranking::{BagNormalization, RankingParams};
 pub use settings::{SettingsCheck, PIPELINE_REVISION};
@@ -93,5 +93,6 @@ pub fn error_code(e: &LibraryError) -> &'static str {
         LibraryError::Pipeline(e) => e.code(),
         LibraryError::Training(_) => "training_failed",
         LibraryError::SignatureMismatch { .. } => "signature_mismatch",
+        LibraryError::NoExtrinsic => "no_extrinsic_descriptor",
     }
 }

@@ -18,7 +18,7 @@ use heatseek_spectral::{
     solve_eigen, BoundaryCondition, EigenCount, EigenOptions, Eigenbasis, LaplaceBeltrami,
     LaplacianOptions, MassKind, Shift, SolveReport, SpectralError,
 };
-use heatseek_store::{Encoding, SpectrumInfo, Stage};
+use heatseek_store::{Encoding, ExtrinsicDescriptor, SpectrumInfo, Stage};
 use serde::{Deserialize, Serialize};
 
 use crate::PipelineError;
@@ -163,7 +163,39 @@ pub struct Processed {
     pub shape_dna: Vec<f32>,
     /// A PNG picture from the principal axes (see [`crate::thumbnail`]).
     pub thumbnail: Option<Vec<u8>>,
+    /// The loaded model's extrinsic descriptor ([`extrinsic_descriptor`];
+    /// `None` where it has no surface to describe).
+    pub extrinsic: Option<ExtrinsicDescriptor>,
     pub stages: Vec<Stage>,
+}
+
+/// The name of the extrinsic descriptor heatseek computes, with its
+/// parameters: a stored descriptor of another kind is not compared with it.
+pub const EXTRINSIC_KIND: &str = "depth-buffer/64/8/mirror";
+
+/// Values of an [`EXTRINSIC_KIND`] descriptor: six views, 45 mirror-invariant
+/// Fourier magnitudes each.
+pub const EXTRINSIC_VALUES: usize = 6 * 45;
+
+/// The depth-buffer descriptor of the loaded model (the original
+/// tessellation, not the working mesh: its silhouette is the model's own,
+/// and the descriptor is cheap at any size); `None` where the model has no
+/// surface to describe.
+///
+/// The depth buffer was chosen over the spherical harmonic descriptor and D2
+/// by class retrieval on the development part of the everyday-object list
+/// (docs/studies/2026-12-22-extrinsic.md).
+pub fn extrinsic_descriptor(mesh: &Mesh) -> Option<ExtrinsicDescriptor> {
+    heatseek_extrinsic::depth_buffer_descriptor(
+        &mesh.vertices,
+        &mesh.faces,
+        &heatseek_extrinsic::DepthBufferParams::default(),
+    )
+    .ok()
+    .map(|values| ExtrinsicDescriptor {
+        kind: EXTRINSIC_KIND.into(),
+        values,
+    })
 }
 
 fn stage(stages: &mut Vec<Stage>, name: &str, start: Instant) {
@@ -299,6 +331,9 @@ pub fn process_loaded(model: Loaded, params: &PipelineParams) -> Result<Processe
     });
     stage(&mut stages, "thumbnail", t);
     let t = Instant::now();
+    let extrinsic = extrinsic_descriptor(&loaded.mesh);
+    stage(&mut stages, "extrinsic", t);
+    let t = Instant::now();
     let summary = ShapeSummary::build(&spectrum, &descriptors, &params.signature, &params.summary)?;
     let dna = shape_dna(&spectrum, params.shape_dna)?;
     stage(&mut stages, "summary", t);
@@ -322,6 +357,7 @@ pub fn process_loaded(model: Loaded, params: &PipelineParams) -> Result<Processe
         summary,
         shape_dna: dna.iter().map(|&v| v as f32).collect(),
         thumbnail,
+        extrinsic,
         stages,
     })
 }

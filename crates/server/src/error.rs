@@ -126,6 +126,11 @@ impl From<LibraryError> for ApiError {
             LibraryError::Training(m) => ApiError::new(StatusCode::CONFLICT, "training_failed", m),
             // Only Library::open returns it, before the server listens.
             LibraryError::SignatureMismatch { .. } => ApiError::internal(e.to_string()),
+            LibraryError::NoExtrinsic => ApiError::new(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "no_extrinsic_descriptor",
+                e.to_string(),
+            ),
         }
     }
 }

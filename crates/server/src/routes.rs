@@ -323,7 +323,8 @@ pub async fn delete_shape(
 pub struct SearchParams {
     /// How many matches (default 10; may be as large as the library).
     pub k: Option<usize>,
-    /// ssbof (default), bof or shapedna.
+    /// ssbof (default), bof, shapedna or extrinsic (the depth-buffer
+    /// descriptor of the model's overall form).
     pub method: Option<String>,
     /// Only shapes of this collection.
     pub collection: Option<String>,
@@ -401,7 +402,8 @@ pub async fn search(
 pub struct SimilarParams {
     /// How many matches (default 10; may be as large as the library).
     pub k: Option<usize>,
-    /// ssbof (default), bof or shapedna.
+    /// ssbof (default), bof, shapedna or extrinsic (the depth-buffer
+    /// descriptor of the model's overall form).
     pub method: Option<String>,
     /// Only shapes of this collection.
     pub collection: Option<String>,

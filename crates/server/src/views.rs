@@ -252,7 +252,7 @@ impl From<&RankingInfo> for RankingView {
 pub struct SearchView {
     /// Nearest first.
     pub matches: Vec<MatchView>,
-    /// `ssbof`, `bof` or `shapedna`.
+    /// `ssbof`, `bof`, `shapedna` or `extrinsic`.
     pub method: String,
     /// The vocabulary version the distances were computed under (null for
     /// Shape DNA without a vocabulary).

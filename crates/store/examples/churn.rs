@@ -110,6 +110,7 @@ fn main() {
             summary: summary(ingest.shape),
             encoding: None,
             thumbnail: None,
+            extrinsic: None,
         };
         task.status = TaskStatus::Succeeded;
         store.finish_ingest(&task, Some(&shape)).unwrap();

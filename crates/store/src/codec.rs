@@ -18,6 +18,7 @@ pub(crate) const SHAPE_LAYOUT: u8 = 4;
 pub(crate) const SUMMARY_LAYOUT: u8 = 1;
 pub(crate) const ENCODING_LAYOUT: u8 = 1;
 pub(crate) const VOCABULARY_LAYOUT: u8 = 1;
+pub(crate) const EXTRINSIC_LAYOUT: u8 = 1;
 /// Layout 2 (schema 3) adds the duplicate policy and `duplicate_of`.
 pub(crate) const TASK_LAYOUT: u8 = 2;
 

@@ -23,6 +23,7 @@
 //! | `upload_refs` | content hash | how many tasks and shapes use it |
 //! | `tasks` | task id | [`Task`] |
 //! | `thumbnails` | shape id | a PNG picture of the shape |
+//! | `extrinsic` | shape id | [`ExtrinsicDescriptor`] (the model's overall form) |
 //!
 //! A shape record carries its mesh's content digest
 //! (`heatseek_mesh::MeshDigest`), so that the library can recognise the
@@ -50,9 +51,9 @@ pub mod testpg;
 pub use options::StoreOptions;
 pub use pg::{PgStore, PG_SCHEMA_VERSION};
 pub use record::{
-    content_hash, now_ms, DuplicatePolicy, Encoding, IngestTask, RetrainTask, ShapeId, ShapeRecord,
-    ShapeSummary, SpectrumInfo, Stage, Task, TaskError, TaskId, TaskKind, TaskStatus,
-    VocabularyRecord, VocabularyVersion,
+    content_hash, now_ms, DuplicatePolicy, Encoding, ExtrinsicDescriptor, IngestTask, RetrainTask,
+    ShapeId, ShapeRecord, ShapeSummary, SpectrumInfo, Stage, Task, TaskError, TaskId, TaskKind,
+    TaskStatus, VocabularyRecord, VocabularyVersion,
 };
 pub use schema::SCHEMA_VERSION;
 pub use sled_store::{BenchShape, RecordSize, SledStore};
@@ -175,6 +176,8 @@ pub struct IngestedShape {
     pub encoding: Option<(VocabularyVersion, Encoding)>,
     /// A PNG thumbnail of the shape.
     pub thumbnail: Option<Vec<u8>>,
+    /// The model's extrinsic descriptor.
+    pub extrinsic: Option<ExtrinsicDescriptor>,
 }
 
 /// One entry of a shared store's change feed ([`Store::changes`]).
@@ -302,6 +305,17 @@ pub trait Store: Send + Sync {
     /// Removes a shape, its summary, its encodings and (when no one else uses
     /// it) its upload; acknowledging. `None` if there was no such shape.
     fn delete_shape(&self, id: ShapeId) -> Result<Option<ShapeRecord>>;
+    /// The shape's extrinsic descriptor, if one was computed.
+    fn extrinsic(&self, id: ShapeId) -> Result<Option<ExtrinsicDescriptor>>;
+    /// Every stored extrinsic descriptor, in id order.
+    fn scan_extrinsic(
+        &self,
+        f: &mut dyn FnMut(ShapeId, ExtrinsicDescriptor) -> Result<()>,
+    ) -> Result<()>;
+    /// Replaces a stored shape's extrinsic descriptor (a recompute), and on
+    /// a shared store announces the shape again in the change feed so that
+    /// query nodes take it. Acknowledging; `NotFound` if the shape is gone.
+    fn put_extrinsic(&self, id: ShapeId, descriptor: &ExtrinsicDescriptor) -> Result<()>;
     /// The shape's PNG thumbnail, if one was rendered.
     fn thumbnail(&self, id: ShapeId) -> Result<Option<Vec<u8>>>;
     /// Stores a thumbnail rendered later (for shapes stored without one).

@@ -18,6 +18,16 @@ pub type ShapeId = u64;
 pub type TaskId = u64;
 pub type VocabularyVersion = u32;
 
+/// A model's extrinsic descriptor (`heatseek-extrinsic`): its overall form
+/// in space, computed from the loaded model. `kind` names the descriptor and
+/// its parameters, so that one computed otherwise is recognised (and
+/// recomputed) rather than compared with the others.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ExtrinsicDescriptor {
+    pub kind: String,
+    pub values: Vec<f32>,
+}
+
 /// One stored shape, without its summary and encodings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ShapeRecord {

@@ -6,14 +6,14 @@ use sled::transaction::{ConflictableTransactionError, TransactionError, Transact
 use sled::Transactional;
 
 use crate::codec::{
-    decode, encode, encoding_key, id_key, key_id, ENCODING_LAYOUT, META_CURRENT_VOCABULARY,
-    SHAPE_LAYOUT, SUMMARY_LAYOUT, TASK_LAYOUT, VOCABULARY_LAYOUT,
+    decode, encode, encoding_key, id_key, key_id, ENCODING_LAYOUT, EXTRINSIC_LAYOUT,
+    META_CURRENT_VOCABULARY, SHAPE_LAYOUT, SUMMARY_LAYOUT, TASK_LAYOUT, VOCABULARY_LAYOUT,
 };
 use crate::record::{content_hash, now_ms};
 use crate::{
-    Encoding, IngestTask, IngestedShape, NewUpload, Result, RetrainTask, ShapeId, ShapeRecord,
-    ShapeSummary, Store, StoreError, StoreOptions, Task, TaskId, TaskKind, TaskStatus,
-    VocabularyRecord, VocabularyVersion,
+    Encoding, ExtrinsicDescriptor, IngestTask, IngestedShape, NewUpload, Result, RetrainTask,
+    ShapeId, ShapeRecord, ShapeSummary, Store, StoreError, StoreOptions, Task, TaskId, TaskKind,
+    TaskStatus, VocabularyRecord, VocabularyVersion,
 };
 
 const META_NEXT_SHAPE: &[u8] = b"next_shape_id";
@@ -35,6 +35,7 @@ pub struct SledStore {
     upload_refs: sled::Tree,
     tasks: sled::Tree,
     thumbnails: sled::Tree,
+    extrinsic: sled::Tree,
     /// Radii checkpoints: (version, piece) → bytes.
     radii: sled::Tree,
 }
@@ -148,6 +149,9 @@ impl SledStore {
             // Added without a schema change too: no checkpoint, radii
             // computed at start.
             radii: tree("radii")?,
+            // And so is this: shapes stored before have no extrinsic
+            // descriptor until a recompute task gives them one.
+            extrinsic: tree("extrinsic")?,
             path,
             options,
             db,
@@ -326,6 +330,10 @@ impl Store for SledStore {
         };
         let task_value = Self::task_value(task)?;
         let thumbnail = outcome.and_then(|s| s.thumbnail.clone());
+        let extrinsic = match outcome.and_then(|s| s.extrinsic.as_ref()) {
+            Some(d) => Some(encode(EXTRINSIC_LAYOUT, d)?),
+            None => None,
+        };
         let values = match outcome {
             Some(s) => Some((
                 encode(SHAPE_LAYOUT, &s.record)?,
@@ -352,27 +360,33 @@ impl Store for SledStore {
             &self.uploads,
             &self.upload_refs,
             &self.thumbnails,
+            &self.extrinsic,
         )
-            .transaction(|(shapes, summaries, encodings, tasks, up, refs, thumbs)| {
-                let key = id_key(ingest.shape);
-                if let Some((record, summary, encoding)) = &values {
-                    if let Some(png) = &thumbnail {
-                        thumbs.insert(&key, png.as_slice())?;
+            .transaction(
+                |(shapes, summaries, encodings, tasks, up, refs, thumbs, ext)| {
+                    let key = id_key(ingest.shape);
+                    if let Some((record, summary, encoding)) = &values {
+                        if let Some(png) = &thumbnail {
+                            thumbs.insert(&key, png.as_slice())?;
+                        }
+                        if let Some(d) = &extrinsic {
+                            ext.insert(&key, d.as_slice())?;
+                        }
+                        shapes.insert(&key, record.as_slice())?;
+                        summaries.insert(&key, summary.as_slice())?;
+                        if let Some((v, e)) = encoding {
+                            encodings.insert(&encoding_key(*v, ingest.shape), e.as_slice())?;
+                        }
                     }
-                    shapes.insert(&key, record.as_slice())?;
-                    summaries.insert(&key, summary.as_slice())?;
-                    if let Some((v, e)) = encoding {
-                        encodings.insert(&encoding_key(*v, ingest.shape), e.as_slice())?;
+                    // A task finished twice (possible only by a caller's bug)
+                    // must not release its reference twice.
+                    if !previous_status.is_finished() && !keep {
+                        add_ref(up, refs, &ingest.upload, -1)?;
                     }
-                }
-                // A task finished twice (possible only by a caller's bug)
-                // must not release its reference twice.
-                if !previous_status.is_finished() && !keep {
-                    add_ref(up, refs, &ingest.upload, -1)?;
-                }
-                tasks.insert(&id_key(task.id), task_value.as_slice())?;
-                Ok(())
-            })
+                    tasks.insert(&id_key(task.id), task_value.as_slice())?;
+                    Ok(())
+                },
+            )
             .map_err(tx_error)?;
         self.flush()
     }
@@ -465,13 +479,15 @@ impl Store for SledStore {
             &self.uploads,
             &self.upload_refs,
             &self.thumbnails,
+            &self.extrinsic,
         )
-            .transaction(|(shapes, summaries, encodings, up, refs, thumbs)| {
+            .transaction(|(shapes, summaries, encodings, up, refs, thumbs, ext)| {
                 if shapes.remove(&id_key(id))?.is_none() {
                     return Ok(());
                 }
                 summaries.remove(&id_key(id))?;
                 thumbs.remove(&id_key(id))?;
+                ext.remove(&id_key(id))?;
                 for &v in &versions {
                     encodings.remove(&encoding_key(v, id))?;
                 }
@@ -483,6 +499,43 @@ impl Store for SledStore {
             .map_err(tx_error)?;
         self.flush()?;
         Ok(Some(record))
+    }
+
+    fn extrinsic(&self, id: ShapeId) -> Result<Option<ExtrinsicDescriptor>> {
+        self.extrinsic
+            .get(id_key(id))?
+            .map(|v| decode(EXTRINSIC_LAYOUT, "extrinsic descriptor", &v))
+            .transpose()
+    }
+
+    fn scan_extrinsic(
+        &self,
+        f: &mut dyn FnMut(ShapeId, ExtrinsicDescriptor) -> Result<()>,
+    ) -> Result<()> {
+        for item in self.extrinsic.iter() {
+            let (k, v) = item?;
+            f(
+                key_id(&k)?,
+                decode(EXTRINSIC_LAYOUT, "extrinsic descriptor", &v)?,
+            )?;
+        }
+        Ok(())
+    }
+
+    fn put_extrinsic(&self, id: ShapeId, descriptor: &ExtrinsicDescriptor) -> Result<()> {
+        let value = encode(EXTRINSIC_LAYOUT, descriptor)?;
+        // With the shape's own check in one transaction, so that a delete
+        // between them cannot leave an orphan.
+        (&self.shapes, &self.extrinsic)
+            .transaction(|(shapes, ext)| {
+                if shapes.get(id_key(id))?.is_none() {
+                    return abort(StoreError::NotFound(format!("shape {id}")));
+                }
+                ext.insert(&id_key(id), value.as_slice())?;
+                Ok(())
+            })
+            .map_err(tx_error)?;
+        self.flush()
     }
 
     fn thumbnail(&self, id: ShapeId) -> Result<Option<Vec<u8>>> {

@@ -7,8 +7,9 @@
 use heatseek_mesh::MeshDigest;
 use heatseek_store::testdata::{encoding, record, summary, vocabulary};
 use heatseek_store::{
-    DuplicatePolicy, IngestedShape, NewUpload, PgStore, RetrainTask, SledStore, Store, StoreError,
-    StoreOptions, TaskKind, TaskStatus, PG_SCHEMA_VERSION, SCHEMA_VERSION,
+    DuplicatePolicy, ExtrinsicDescriptor, IngestedShape, NewUpload, PgStore, RetrainTask,
+    SledStore, Store, StoreError, StoreOptions, TaskKind, TaskStatus, PG_SCHEMA_VERSION,
+    SCHEMA_VERSION,
 };
 
 #[path = "store/bad_day.rs"]
@@ -132,6 +133,14 @@ fn digest(id: u64) -> MeshDigest {
     MeshDigest::of(&mesh)
 }
 
+/// A test extrinsic descriptor for shape `id`.
+pub fn extrinsic(id: u64) -> ExtrinsicDescriptor {
+    ExtrinsicDescriptor {
+        kind: "test-1".into(),
+        values: (0..12).map(|i| (id as f32) * 0.5 + i as f32).collect(),
+    }
+}
+
 /// Enqueues one upload and finishes it with the test record for its id.
 pub fn ingest(store: &dyn Store, name: &str, bytes: &[u8], version: Option<u32>) -> u64 {
     let mut task = store
@@ -156,6 +165,7 @@ pub fn ingest(store: &dyn Store, name: &str, bytes: &[u8], version: Option<u32>)
                 summary: summary(id),
                 encoding: version.map(|v| (v, encoding(id, 8))),
                 thumbnail: Some(format!("png of {id}").into_bytes()),
+                extrinsic: Some(extrinsic(id)),
             }),
         )
         .unwrap();
@@ -193,6 +203,28 @@ fn shapes_summaries_encodings_and_tasks_round_trip_across_reopen(backend: Backen
     assert_eq!(
         store.thumbnail(a).unwrap().unwrap(),
         format!("png of {a}").into_bytes()
+    );
+    assert_eq!(store.extrinsic(a).unwrap(), Some(extrinsic(a)));
+    let recomputed = ExtrinsicDescriptor {
+        kind: "test-2".into(),
+        values: vec![1.0, 2.0],
+    };
+    store.put_extrinsic(b, &recomputed).unwrap();
+    assert_eq!(store.extrinsic(b).unwrap(), Some(recomputed.clone()));
+    let mut scanned = Vec::new();
+    store
+        .scan_extrinsic(&mut |id, d| {
+            scanned.push((id, d));
+            Ok(())
+        })
+        .unwrap();
+    assert_eq!(scanned, vec![(b, recomputed), (a, extrinsic(a))]);
+    assert!(
+        matches!(
+            store.put_extrinsic(999, &extrinsic(999)),
+            Err(StoreError::NotFound(_))
+        ),
+        "no descriptor without a shape"
     );
     store.put_thumbnail(b, b"later").unwrap();
     assert_eq!(store.thumbnail(b).unwrap().unwrap(), b"later");
@@ -324,6 +356,7 @@ fn same_content_is_stored_once_and_deletion_removes_everything(backend: Backend)
     assert_eq!(store.summary(a).unwrap(), None);
     assert_eq!(store.encoding(v, a).unwrap(), None);
     assert_eq!(store.thumbnail(a).unwrap(), None, "the thumbnail goes too");
+    assert_eq!(store.extrinsic(a).unwrap(), None, "and the descriptor");
     assert_eq!(
         store.thumbnail(b).unwrap().unwrap(),
         format!("png of {b}").into_bytes()

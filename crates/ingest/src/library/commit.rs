@@ -27,8 +27,11 @@ impl PreparedCommit<'_> {
     pub fn apply(self) -> Result<Committed, LibraryError> {
         if let Some(shape) = &self.shape {
             if !self.library.contains(shape.record.id) {
-                self.library
-                    .insert_stored(&shape.record, shape.encoding.as_ref().map(|(_, e)| e))?;
+                self.library.insert_stored(
+                    &shape.record,
+                    shape.encoding.as_ref().map(|(_, e)| e),
+                    shape.extrinsic.as_ref(),
+                )?;
             }
         }
         Ok(self.outcome)
@@ -194,6 +197,7 @@ impl Library {
             summary: processed.summary.clone(),
             encoding,
             thumbnail: processed.thumbnail.clone(),
+            extrinsic: processed.extrinsic.clone(),
         };
         Ok(PreparedCommit {
             library: self,

@@ -214,7 +214,8 @@ impl Library {
     /// it was committed under an older version just before a switch).
     pub(super) fn apply_stored(&self, id: ShapeId) -> Result<(), LibraryError> {
         if self.contains(id) {
-            return Ok(());
+            // Announced again: its extrinsic descriptor was recomputed.
+            return self.refresh_extrinsic(id);
         }
         let Some(record) = self.store.shape(id)? else {
             return Ok(()); // deleted since; its delete follows in the feed
@@ -235,7 +236,30 @@ impl Library {
                 },
             },
         };
-        self.insert_stored(&record, encoding.as_ref())
+        let extrinsic = if self.indexes {
+            self.store.extrinsic(id)?
+        } else {
+            None
+        };
+        self.insert_stored(&record, encoding.as_ref(), extrinsic.as_ref())
+    }
+
+    /// Takes a held shape's extrinsic descriptor from the store again.
+    pub(super) fn refresh_extrinsic(&self, id: ShapeId) -> Result<(), LibraryError> {
+        if !self.indexes {
+            return Ok(());
+        }
+        let d = self.store.extrinsic(id)?;
+        let _w = self.lock_writer();
+        let mut s = self.write();
+        let Some(tag) = s.shapes.get(&id).map(|e| e.tag) else {
+            return Ok(()); // deleted meanwhile
+        };
+        s.extrinsic.remove(id);
+        if let Some(d) = d {
+            s.insert_extrinsic(id, tag, &d)?;
+        }
+        Ok(())
     }
 
     /// Adds a stored shape to the digests and indexes (writer lock held).
@@ -243,6 +267,7 @@ impl Library {
         &self,
         record: &ShapeRecord,
         encoding: Option<&Encoding>,
+        extrinsic: Option<&heatseek_store::ExtrinsicDescriptor>,
     ) -> Result<(), LibraryError> {
         let digest = record.digest.as_ref().map(MeshDigest::key);
         if let Some(d) = digest {
@@ -257,6 +282,11 @@ impl Library {
         let tag = s.tag_for(record.collection.as_deref());
         if self.indexes {
             s.dna.insert_tagged(record.id, tag, &record.shape_dna)?;
+            // A recomputed descriptor replaces the one held.
+            s.extrinsic.remove(record.id);
+            if let Some(d) = extrinsic {
+                s.insert_extrinsic(record.id, tag, d)?;
+            }
         }
         if let Some(e) = encoding {
             s.insert_encoding(record.id, tag, e, self.ranking.bag_normalization)?;
@@ -292,6 +322,7 @@ impl Library {
         self.count
             .store(s.shapes.len(), std::sync::atomic::Ordering::SeqCst);
         s.dna.remove(id);
+        s.extrinsic.remove(id);
         if let Some(i) = &mut s.bof {
             i.remove(id);
         }

@@ -55,10 +55,16 @@ impl RankingInfo {
             vocabulary,
             reason: Some(reason),
         };
-        if !method.needs_vocabulary() {
-            return plain(
-                "Shape DNA is ranked by its plain L2 distance (the paper's baseline)".into(),
-            );
+        match method {
+            Method::Shapedna => {
+                return plain(
+                    "Shape DNA is ranked by its plain L2 distance (the paper's baseline)".into(),
+                )
+            }
+            Method::Extrinsic => {
+                return plain("the extrinsic descriptor is ranked by its plain L1 distance".into())
+            }
+            Method::Ssbof | Method::Bof => {}
         }
         if k == 0 {
             return plain("[ranking] neighbourhood = 0: plain L1 distances (the paper's)".into());

@@ -21,6 +21,7 @@ impl Library {
             vocabulary: vocabulary.map(|v| v.version),
             encoding,
             shape_dna: processed.shape_dna.clone(),
+            extrinsic: processed.extrinsic.as_ref().map(|d| d.values.clone()),
         })
     }
 
@@ -54,6 +55,7 @@ impl Library {
         };
         let vector = match method {
             Method::Shapedna => query.shape_dna.clone(),
+            Method::Extrinsic => query.extrinsic.clone().ok_or(LibraryError::NoExtrinsic)?,
             Method::Bof => self.ranked(&encoding.unwrap().bof),
             Method::Ssbof => self.ranked(&encoding.unwrap().ssbof),
         };

@@ -5,7 +5,9 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use heatseek_index::{Index, Metric};
-use heatseek_store::{Encoding, ShapeId, ShapeRecord, Store, VocabularyRecord};
+use heatseek_store::{
+    Encoding, ExtrinsicDescriptor, ShapeId, ShapeRecord, Store, VocabularyRecord,
+};
 
 use super::types::{LibraryError, Method};
 use crate::pipeline::{reencode, PipelineParams};
@@ -24,6 +26,9 @@ pub(super) struct Snapshot {
     pub(super) bof: Option<Index>,
     pub(super) ssbof: Option<Index>,
     pub(super) dna: Index,
+    /// The extrinsic descriptors of [`crate::EXTRINSIC_KIND`] (shapes stored
+    /// before heatseek computed them are absent until recomputed).
+    pub(super) extrinsic: Index,
     pub(super) shapes: HashMap<ShapeId, Entry>,
     /// Collection name → index tag (0 = no collection).
     pub(super) collections: HashMap<String, u32>,
@@ -60,11 +65,32 @@ impl Snapshot {
         Ok(())
     }
 
+    /// Adds a stored extrinsic descriptor if it is of the kind this build
+    /// computes (another kind would not compare: it waits for a recompute).
+    pub(super) fn insert_extrinsic(
+        &mut self,
+        id: ShapeId,
+        tag: u32,
+        d: &ExtrinsicDescriptor,
+    ) -> Result<(), heatseek_store::StoreError> {
+        if d.kind == crate::EXTRINSIC_KIND && d.values.len() == crate::EXTRINSIC_VALUES {
+            self.extrinsic
+                .insert_tagged(id, tag, &d.values)
+                .map_err(|e| {
+                    heatseek_store::StoreError::Corrupt(format!(
+                        "extrinsic descriptor of shape {id}: {e}"
+                    ))
+                })?;
+        }
+        Ok(())
+    }
+
     /// The index a method searches (`None`: a bag method before any
     /// vocabulary).
     pub(super) fn index(&self, method: Method) -> Option<&Index> {
         match method {
             Method::Shapedna => Some(&self.dna),
+            Method::Extrinsic => Some(&self.extrinsic),
             Method::Bof => self.bof.as_ref(),
             Method::Ssbof => self.ssbof.as_ref(),
         }
@@ -74,6 +100,15 @@ impl Snapshot {
 /// A signature with its parameters, for messages.
 pub(super) fn signature_name(s: &heatseek_descriptor::SignatureParams) -> String {
     format!("{s:?}")
+}
+
+/// The index of the extrinsic descriptors (L1, as compared in the study).
+pub(super) fn extrinsic_index(capacity: usize) -> Result<Index, LibraryError> {
+    Ok(Index::with_capacity(
+        Metric::L1,
+        crate::EXTRINSIC_VALUES,
+        capacity,
+    )?)
 }
 
 pub(super) fn encoding_indexes(
@@ -167,6 +202,7 @@ pub(super) fn load(
             params.shape_dna,
             if indexes { count } else { 0 },
         )?,
+        extrinsic: extrinsic_index(if indexes { count } else { 0 })?,
         shapes: HashMap::with_capacity(count),
         collections: HashMap::new(),
     };
@@ -203,6 +239,14 @@ pub(super) fn load(
                 digest,
             },
         );
+    }
+    if indexes {
+        store.scan_extrinsic(&mut |id, d| {
+            if let Some(tag) = snap.shapes.get(&id).map(|s| s.tag) {
+                snap.insert_extrinsic(id, tag, &d)?;
+            }
+            Ok(())
+        })?;
     }
     if let (Some(v), true) = (&vocabulary, indexes) {
         let mut encoded = Vec::with_capacity(count);

@@ -16,6 +16,9 @@ pub enum Method {
     Bof,
     /// The first eigenvalues, L2 (the paper's baseline).
     Shapedna,
+    /// The model's overall form: the depth-buffer descriptor of
+    /// `heatseek-extrinsic`, L1 (docs/studies/2026-12-22-extrinsic.md).
+    Extrinsic,
 }
 
 impl Method {
@@ -24,11 +27,12 @@ impl Method {
             Method::Ssbof => "ssbof",
             Method::Bof => "bof",
             Method::Shapedna => "shapedna",
+            Method::Extrinsic => "extrinsic",
         }
     }
 
     pub fn needs_vocabulary(self) -> bool {
-        !matches!(self, Method::Shapedna)
+        !matches!(self, Method::Shapedna | Method::Extrinsic)
     }
 }
 
@@ -39,8 +43,9 @@ impl std::str::FromStr for Method {
             "ssbof" | "ss-bof" => Ok(Method::Ssbof),
             "bof" => Ok(Method::Bof),
             "shapedna" | "shape-dna" | "dna" => Ok(Method::Shapedna),
+            "extrinsic" | "depth-buffer" | "dbd" => Ok(Method::Extrinsic),
             other => Err(format!(
-                "unknown method `{other}` (expected ssbof, bof or shapedna)"
+                "unknown method `{other}` (expected ssbof, bof, shapedna or extrinsic)"
             )),
         }
     }
@@ -92,6 +97,11 @@ pub enum LibraryError {
          a new data directory"
     )]
     SignatureMismatch { store: String, config: String },
+    #[error(
+        "the query model has no extrinsic descriptor (no surface to describe), so `extrinsic` \
+         cannot rank it: search with method=ssbof"
+    )]
+    NoExtrinsic,
 }
 
 impl LibraryError {
@@ -130,4 +140,6 @@ pub struct QueryVectors {
     pub vocabulary: Option<VocabularyVersion>,
     pub encoding: Option<Encoding>,
     pub shape_dna: Vec<f32>,
+    /// The model's extrinsic descriptor (`None`: no surface to describe).
+    pub extrinsic: Option<Vec<f32>>,
 }

@@ -114,6 +114,22 @@ fn ingest_search_retrain_delete_and_reopen() {
         let (library, worker) = open(&path);
         let ids = ingest_all(&library, &worker);
         assert_eq!(library.len(), 9);
+        // Each stored with its extrinsic descriptor (the depth buffer's six
+        // mirror-invariant views, 45 values each), one per shape.
+        let mut described = Vec::new();
+        library
+            .store()
+            .scan_extrinsic(&mut |id, d| {
+                assert_eq!(d.kind, heatseek_ingest::EXTRINSIC_KIND);
+                assert_eq!(d.values.len(), heatseek_ingest::EXTRINSIC_VALUES);
+                assert!(d.values.iter().all(|v| v.is_finite() && *v >= 0.0));
+                described.push(id);
+                Ok(())
+            })
+            .unwrap();
+        let mut want = ids.clone();
+        want.sort_unstable();
+        assert_eq!(described, want);
         // A broken upload fails with the loader's code and stores nothing.
         let bad = library
             .store()
@@ -155,6 +171,16 @@ fn ingest_search_retrain_delete_and_reopen() {
                 );
             }
         }
+        // The extrinsic descriptor sees form, not bending: rigid, scaled
+        // copies of the tori and of the ellipsoids find each other.
+        for &id in &ids[3..] {
+            let me = library.store().shape(id).unwrap().unwrap().name;
+            let top = names(&library, id, Method::Extrinsic, 2);
+            assert!(
+                top.iter().all(|n| class(n) == class(&me)),
+                "extrinsic: {me} → {top:?}"
+            );
+        }
         // k as large as the library ranks all of it (itself excluded).
         let all = library.similar(ids[0], Method::Ssbof, 1000, None).unwrap();
         assert_eq!(all.matches.len(), 8);
@@ -180,7 +206,12 @@ fn ingest_search_retrain_delete_and_reopen() {
         assert!(library.store().shape(ids[8]).unwrap().is_none());
         assert!(library.store().summary(ids[8]).unwrap().is_none());
         assert!(library.store().encoding(v, ids[8]).unwrap().is_none());
-        for method in [Method::Ssbof, Method::Bof, Method::Shapedna] {
+        for method in [
+            Method::Ssbof,
+            Method::Bof,
+            Method::Shapedna,
+            Method::Extrinsic,
+        ] {
             assert!(library.vector(ids[8], method).is_none());
             let r = library.similar(ids[6], method, 100, None).unwrap();
             assert!(r.matches.iter().all(|m| m.id != ids[8]));
@@ -188,7 +219,9 @@ fn ingest_search_retrain_delete_and_reopen() {
         }
         let before: Vec<_> = ids[..8]
             .iter()
-            .map(|&id| library.similar(id, Method::Ssbof, 8, None).unwrap())
+            .flat_map(|&id| {
+                [Method::Ssbof, Method::Extrinsic].map(|m| library.similar(id, m, 8, None).unwrap())
+            })
             .collect();
         worker.shutdown();
         (ids, before)
@@ -197,10 +230,9 @@ fn ingest_search_retrain_delete_and_reopen() {
     let (library, _worker) = open(&path);
     assert_eq!(library.len(), 8);
     for (i, &id) in ids[..8].iter().enumerate() {
-        assert_eq!(
-            library.similar(id, Method::Ssbof, 8, None).unwrap(),
-            before[i]
-        );
+        for (j, m) in [Method::Ssbof, Method::Extrinsic].into_iter().enumerate() {
+            assert_eq!(library.similar(id, m, 8, None).unwrap(), before[2 * i + j]);
+        }
     }
 }
 
@@ -506,6 +538,7 @@ fn ranking_compares_normalized_bags_and_expands_the_query() {
         vocabulary: Some(v),
         encoding: Some(stored(q)),
         shape_dna: scaled.vector(q, Method::Shapedna).unwrap(),
+        extrinsic: scaled.vector(q, Method::Extrinsic),
     };
     let own = scaled
         .search(&query, Method::Bof, 2, None, None, &|_, _| unreachable!())

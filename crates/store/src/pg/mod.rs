@@ -60,9 +60,9 @@ use std::time::Duration;
 use pool::redact;
 
 use crate::{
-    Availability, Change, Encoding, FeedLag, IngestedShape, Leased, NewUpload, Pruned, Result,
-    RetrainTask, ShapeId, ShapeRecord, ShapeSummary, Store, Task, TaskId, TaskStatus,
-    VocabularyRecord, VocabularyVersion,
+    Availability, Change, Encoding, ExtrinsicDescriptor, FeedLag, IngestedShape, Leased, NewUpload,
+    Pruned, Result, RetrainTask, ShapeId, ShapeRecord, ShapeSummary, Store, Task, TaskId,
+    TaskStatus, VocabularyRecord, VocabularyVersion,
 };
 
 impl Store for PgStore {
@@ -165,6 +165,21 @@ impl Store for PgStore {
 
     fn delete_shape(&self, shape: ShapeId) -> Result<Option<ShapeRecord>> {
         shapes::delete_shape(self, shape)
+    }
+
+    fn extrinsic(&self, shape: ShapeId) -> Result<Option<ExtrinsicDescriptor>> {
+        shapes::extrinsic(self, shape)
+    }
+
+    fn scan_extrinsic(
+        &self,
+        f: &mut dyn FnMut(ShapeId, ExtrinsicDescriptor) -> Result<()>,
+    ) -> Result<()> {
+        shapes::scan_extrinsic(self, f)
+    }
+
+    fn put_extrinsic(&self, shape: ShapeId, descriptor: &ExtrinsicDescriptor) -> Result<()> {
+        shapes::put_extrinsic(self, shape, descriptor)
     }
 
     fn thumbnail(&self, shape: ShapeId) -> Result<Option<Vec<u8>>> {

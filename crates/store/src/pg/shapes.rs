@@ -4,8 +4,13 @@ use super::feed::feed;
 use super::pool::commit;
 use super::store::{id, PgStore, PAGE_SMALL, PAGE_SUMMARIES};
 use super::tasks::add_ref;
-use crate::codec::{decode, encode, ENCODING_LAYOUT, SHAPE_LAYOUT, SUMMARY_LAYOUT};
-use crate::{Encoding, Result, ShapeId, ShapeRecord, ShapeSummary, StoreError, VocabularyVersion};
+use crate::codec::{
+    decode, encode, ENCODING_LAYOUT, EXTRINSIC_LAYOUT, SHAPE_LAYOUT, SUMMARY_LAYOUT,
+};
+use crate::{
+    Encoding, ExtrinsicDescriptor, Result, ShapeId, ShapeRecord, ShapeSummary, StoreError,
+    VocabularyVersion,
+};
 
 pub(super) fn shape(store: &PgStore, shape: ShapeId) -> Result<Option<ShapeRecord>> {
     store.pool.run(move |c| {
@@ -94,6 +99,52 @@ pub(super) fn delete_shape(store: &PgStore, shape: ShapeId) -> Result<Option<Sha
         feed(&mut tx, "deleted", Some(shape), None)?;
         commit(tx)?;
         Ok(Some(record))
+    })
+}
+
+pub(super) fn extrinsic(store: &PgStore, shape: ShapeId) -> Result<Option<ExtrinsicDescriptor>> {
+    store.pool.run(move |c| {
+        c.query_opt(
+            "SELECT descriptor FROM extrinsic WHERE id = $1",
+            &[&id(shape)],
+        )?
+        .map(|r| decode(EXTRINSIC_LAYOUT, "extrinsic descriptor", r.get(0)))
+        .transpose()
+    })
+}
+
+pub(super) fn scan_extrinsic(
+    store: &PgStore,
+    f: &mut dyn FnMut(ShapeId, ExtrinsicDescriptor) -> Result<()>,
+) -> Result<()> {
+    store.scan(
+        "SELECT id, descriptor FROM extrinsic WHERE id > $1 ORDER BY id LIMIT $2",
+        None,
+        PAGE_SMALL,
+        &mut |k, v| f(k, decode(EXTRINSIC_LAYOUT, "extrinsic descriptor", &v)?),
+    )
+}
+
+pub(super) fn put_extrinsic(
+    store: &PgStore,
+    shape: ShapeId,
+    descriptor: &ExtrinsicDescriptor,
+) -> Result<()> {
+    let value = encode(EXTRINSIC_LAYOUT, descriptor)?;
+    store.pool.run(move |c| {
+        let mut tx = c.transaction()?;
+        let n = tx.execute(
+            "INSERT INTO extrinsic (id, descriptor) SELECT $1, $2 WHERE EXISTS \
+             (SELECT 1 FROM shapes WHERE id = $1) \
+             ON CONFLICT (id) DO UPDATE SET descriptor = EXCLUDED.descriptor",
+            &[&id(shape), &value],
+        )?;
+        if n == 0 {
+            return Err(StoreError::NotFound(format!("shape {shape}")));
+        }
+        // Query nodes read a stored shape's values again at this change.
+        feed(&mut tx, "stored", Some(shape), None)?;
+        commit(tx)
     })
 }
 

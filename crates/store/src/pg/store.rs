@@ -14,6 +14,7 @@ const MIGRATIONS: &[&str] = &[
     include_str!("../../../../migrations/postgres/0001_init.sql"),
     include_str!("../../../../migrations/postgres/0002_bad_day.sql"),
     include_str!("../../../../migrations/postgres/0003_radii.sql"),
+    include_str!("../../../../migrations/postgres/0004_extrinsic.sql"),
 ];
 
 /// The PostgreSQL schema this build writes.

@@ -7,7 +7,9 @@ use postgres::Transaction;
 use super::feed::feed;
 use super::pool::commit;
 use super::store::{id, PgStore, LOCK_RETRAIN};
-use crate::codec::{decode, encode, ENCODING_LAYOUT, SHAPE_LAYOUT, SUMMARY_LAYOUT, TASK_LAYOUT};
+use crate::codec::{
+    decode, encode, ENCODING_LAYOUT, EXTRINSIC_LAYOUT, SHAPE_LAYOUT, SUMMARY_LAYOUT, TASK_LAYOUT,
+};
 use crate::record::{content_hash, now_ms};
 use crate::{
     IngestTask, IngestedShape, Leased, NewUpload, Result, RetrainTask, StoreError, Task, TaskError,
@@ -253,6 +255,10 @@ pub(super) fn finish_ingest(
                 None => None,
             },
             s.thumbnail.clone(),
+            match &s.extrinsic {
+                Some(d) => Some(encode(EXTRINSIC_LAYOUT, d)?),
+                None => None,
+            },
         )),
         None => None,
     };
@@ -286,7 +292,7 @@ pub(super) fn finish_ingest(
             // because its answer was lost. It is recorded already.
             return Ok(());
         }
-        if let Some((record, summary, encoding, thumbnail)) = &values {
+        if let Some((record, summary, encoding, thumbnail, extrinsic)) = &values {
             let current: Option<i32> = tx
                 .query_one("SELECT current_vocabulary FROM library FOR SHARE", &[])?
                 .get(0);
@@ -310,6 +316,13 @@ pub(super) fn finish_ingest(
                     "INSERT INTO thumbnails (id, png) VALUES ($1, $2) \
                      ON CONFLICT (id) DO UPDATE SET png = EXCLUDED.png",
                     &[&sid, png],
+                )?;
+            }
+            if let Some(d) = extrinsic {
+                tx.execute(
+                    "INSERT INTO extrinsic (id, descriptor) VALUES ($1, $2) \
+                     ON CONFLICT (id) DO UPDATE SET descriptor = EXCLUDED.descriptor",
+                    &[&sid, d],
                 )?;
             }
             if let Some((v, e)) = encoding {

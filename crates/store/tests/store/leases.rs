@@ -34,6 +34,7 @@ pub fn outcome(task: &Task, version: Option<u32>) -> IngestedShape {
         summary: summary(t.shape),
         encoding: version.map(|v| (v, encoding(t.shape, 8))),
         thumbnail: None,
+        extrinsic: None,
     }
 }
 
