@@ -53,6 +53,12 @@ pub struct ExtrinsicArgs {
     /// library's `[ranking] neighbourhood`).
     #[arg(long, default_value_t = 25)]
     k: usize,
+    /// Thresholds τ of the cascade fusions: a pair whose plain distance
+    /// under a method NAME (given as NAME_plain=FILE beside NAME=FILE) is
+    /// below τ ranks before every other pair, by NAME's distance; the
+    /// rest by the extrinsic descriptor's.
+    #[arg(long, value_delimiter = ',')]
+    sure: Vec<f64>,
     /// Also write the scores as JSON here.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -201,9 +207,100 @@ pub fn run(args: &ExtrinsicArgs) -> anyhow::Result<ExitCode> {
     }
     // Fusions: each external method with each extrinsic candidate, both
     // scaled by their neighbourhood radii.
-    let scaled: Vec<Matrix> = methods.iter().map(|(_, m)| contextual(m, args.k)).collect();
+    // The extrinsic candidates scaled by their radii; a given matrix is the
+    // library's own ranking distance already (SS-BoF's is scaled: scaling
+    // it again would reorder it), and is taken as it is.
+    let scaled: Vec<Matrix> = methods
+        .iter()
+        .enumerate()
+        .map(|(i, (_, m))| {
+            if i < extrinsic {
+                contextual(m, args.k)
+            } else {
+                m.clone()
+            }
+        })
+        .collect();
     let mut fused = Vec::new();
+    let plain_index: HashMap<String, usize> = methods
+        .iter()
+        .enumerate()
+        .filter_map(|(i, (name, _))| name.strip_suffix("_plain").map(|n| (n.to_string(), i)))
+        .collect();
     for e in extrinsic..methods.len() {
+        if methods[e].0.ends_with("_plain") {
+            continue;
+        }
+        if let Some(&p) = plain_index.get(&methods[e].0) {
+            // The mirror-invariant depth buffer (the chosen descriptor).
+            let (a, b, raw) = (&scaled[e], &scaled[1], &methods[p].1);
+            for &tau in &args.sure {
+                let cascade: Matrix = (0..n)
+                    .map(|i| {
+                        (0..n)
+                            .map(|j| {
+                                if raw[i][j] < tau {
+                                    a[i][j] - 1e6
+                                } else {
+                                    b[i][j]
+                                }
+                            })
+                            .collect()
+                    })
+                    .collect();
+                fused.push((
+                    format!("cascade({} < {tau}, {})", methods[e].0, methods[1].0),
+                    cascade,
+                ));
+                let sure_min: Matrix = (0..n)
+                    .map(|i| {
+                        (0..n)
+                            .map(|j| {
+                                if raw[i][j] < tau {
+                                    a[i][j].min(b[i][j])
+                                } else {
+                                    b[i][j]
+                                }
+                            })
+                            .collect()
+                    })
+                    .collect();
+                fused.push((
+                    format!("sure-min({} < {tau}, {})", methods[e].0, methods[1].0),
+                    sure_min,
+                ));
+                // Per query: a query with `m` or more shapes that NAME is
+                // sure of (plain distance below τ) is ranked by NAME, the
+                // others by the extrinsic descriptor; "soft": weighted by
+                // min(1, count / m).
+                for m in [1usize, 3] {
+                    for soft in [false, true] {
+                        let switched: Matrix = (0..n)
+                            .map(|i| {
+                                let sure = (0..n).filter(|&j| j != i && raw[i][j] < tau).count();
+                                let w = if soft {
+                                    (sure as f64 / m as f64).min(1.0)
+                                } else if sure >= m {
+                                    1.0
+                                } else {
+                                    0.0
+                                };
+                                (0..n).map(|j| w * a[i][j] + (1.0 - w) * b[i][j]).collect()
+                            })
+                            .collect();
+                        fused.push((
+                            format!(
+                                "{}switch({} {m} < {tau}, {})",
+                                if soft { "soft-" } else { "" },
+                                methods[e].0,
+                                methods[1].0
+                            ),
+                            switched,
+                        ));
+                    }
+                }
+            }
+        }
         for x in 0..extrinsic {
             let (a, b) = (&scaled[e], &scaled[x]);
             let sum: Matrix = (0..n)

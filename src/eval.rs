@@ -83,6 +83,8 @@ pub struct Args {
     #[arg(long, default_value = "paper")]
     protocol: Protocol,
     /// Also write each method's distance matrix, `distances_<method>.tsv`
+    /// (and `distances_<method>_plain.tsv`, the plain distances of the
+    /// index's vectors)
     /// in the report folder: a header of the labelled files, then one row
     /// per query file, its distance to every file (0 to itself), for
     /// studies of other rankings outside heatseek.
@@ -256,6 +258,36 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
                 &kept,
                 &rankings,
             )?;
+            // The same pairs by the plain distance of the vectors the index
+            // holds (no neighbourhood scaling, no query expansion): what a
+            // fusion needs when it reads a distance in absolute terms.
+            let vectors: Vec<Option<Vec<f32>>> =
+                ids.iter().map(|&id| library.vector(id, method)).collect();
+            let metric = |a: &[f32], b: &[f32]| -> f64 {
+                let terms = a.iter().zip(b).map(|(x, y)| (*x as f64 - *y as f64).abs());
+                match method {
+                    Method::Shapedna => terms.map(|d| d * d).sum::<f64>().sqrt(),
+                    _ => terms.sum(),
+                }
+            };
+            let plain: Vec<Vec<(usize, f64)>> = vectors
+                .iter()
+                .map(|a| {
+                    vectors
+                        .iter()
+                        .enumerate()
+                        .filter_map(|(j, b)| match (a, b) {
+                            (Some(a), Some(b)) => Some((j, metric(a, b))),
+                            _ => None,
+                        })
+                        .collect()
+                })
+                .collect();
+            write_distances(
+                &out.join(format!("distances_{}_plain.tsv", method.name())),
+                &kept,
+                &plain,
+            )?;
         }
         let (rows, per_query) = evaluate_with(&kept, &rankings, args.protocol);
         md.push_str(&markdown_table(method_title(method), &rows));
@@ -364,6 +396,7 @@ fn method_title(m: Method) -> &'static str {
         Method::Bof => "BoF",
         Method::Shapedna => "Shape DNA",
         Method::Extrinsic => "Extrinsic (depth buffer)",
+        Method::Fused => "Fused (SS-BoF, extrinsic)",
     }
 }
 

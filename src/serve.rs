@@ -44,6 +44,9 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
             "worker.threads = 0: a query node; uploads are queued for other processes' workers"
         );
     }
+    // Shapes stored before heatseek computed extrinsic descriptors get them
+    // from their kept uploads while searches answer.
+    heatseek_ingest::spawn_describer(&library, config.mesh.clone())?;
     let metrics = Arc::new(Metrics::new());
     let listener = {
         let m = metrics.clone();

@@ -229,6 +229,19 @@ fn upload_retrain_search_delete_and_restart() {
     assert_eq!(ext["method"], "extrinsic", "{ext}");
     assert_eq!(ext["matches"].as_array().unwrap().len(), 3);
     assert_eq!(ext["ranking"]["scaled"], false);
+    // So does the fused ranking, by the extrinsic side alone until there
+    // are bags, with the same order.
+    let fused = get(&server.url(&format!("/shapes/{capsule_id}/similar?method=fused&k=3"))).json();
+    assert_eq!(fused["method"], "fused", "{fused}");
+    let ids_of = |r: &serde_json::Value| -> Vec<u64> {
+        r["matches"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|m| m["id"].as_u64().unwrap())
+            .collect()
+    };
+    assert_eq!(ids_of(&fused), ids_of(&ext));
     assert!(ext["matches"]
         .as_array()
         .unwrap()

@@ -313,8 +313,8 @@ class Client:
         filename: Optional[str] = None,
     ) -> SearchResult:
         """The stored shapes most like a model (not stored), nearest first.
-        ``method``: ``ssbof`` (the server's default), ``bof``, ``shapedna`` or
-        ``extrinsic`` (the model's overall form);
+        ``method``: ``ssbof`` (the server's default), ``bof``, ``shapedna``,
+        ``extrinsic`` (the model's overall form) or ``fused``;
         ``filename`` names a model given as bytes (its extension tells the
         format when the content does not)."""
         data, file_name = _model_bytes(model)

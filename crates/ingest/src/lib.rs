@@ -26,8 +26,9 @@ pub use admission::{
     AdmittedModels, MemoryBudget, Reservation,
 };
 pub use library::{
-    spawn_radii_builder, Committed, FeedStatus, Library, LibraryError, LibraryStats, Match, Method,
-    QueryVectors, RankingInfo, SearchResult, StuckChange, DUPLICATE_TOLERANCE,
+    spawn_describer, spawn_radii_builder, Committed, DescribeProgress, FeedStatus, Library,
+    LibraryError, LibraryStats, Match, Method, QueryVectors, RankingInfo, SearchResult,
+    StuckChange, DUPLICATE_TOLERANCE,
 };
 pub use pipeline::{
     check_model, check_size, extrinsic_descriptor, load_model, process, process_loaded, reencode,

@@ -14,7 +14,7 @@
 //! GET    /shapes/{id}           one shape: mesh statistics, repair report, spectrum
 //! GET    /shapes/{id}/model     the original file, with its content type
 //! DELETE /shapes/{id}           delete a shape
-//! GET    /shapes/{id}/similar   ranked similar shapes (?k= ?method=ssbof|bof|shapedna|extrinsic ?collection=)
+//! GET    /shapes/{id}/similar   ranked similar shapes (?k= ?method=ssbof|bof|shapedna|extrinsic|fused ?collection=)
 //! POST   /search                ranked matches for a model in the body (not stored)
 //! GET    /tasks/{id}            one task: status, error, stage timings
 //! GET    /tasks                 tasks, newest first (?status= ?limit= ?from=)

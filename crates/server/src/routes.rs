@@ -323,8 +323,9 @@ pub async fn delete_shape(
 pub struct SearchParams {
     /// How many matches (default 10; may be as large as the library).
     pub k: Option<usize>,
-    /// ssbof (default), bof, shapedna or extrinsic (the depth-buffer
-    /// descriptor of the model's overall form).
+    /// ssbof (default), bof, shapedna, extrinsic (the depth-buffer
+    /// descriptor of the model's overall form) or fused (SS-BoF where it is
+    /// sure, the overall form where it is not).
     pub method: Option<String>,
     /// Only shapes of this collection.
     pub collection: Option<String>,
@@ -402,8 +403,9 @@ pub async fn search(
 pub struct SimilarParams {
     /// How many matches (default 10; may be as large as the library).
     pub k: Option<usize>,
-    /// ssbof (default), bof, shapedna or extrinsic (the depth-buffer
-    /// descriptor of the model's overall form).
+    /// ssbof (default), bof, shapedna, extrinsic (the depth-buffer
+    /// descriptor of the model's overall form) or fused (SS-BoF where it is
+    /// sure, the overall form where it is not).
     pub method: Option<String>,
     /// Only shapes of this collection.
     pub collection: Option<String>,
@@ -636,6 +638,14 @@ pub async fn health(State(s): State<SharedState>) -> Json<Health> {
         .into(),
         ready: healthy && !starting,
         ranking: RankingView::from(&ranking),
+        extrinsic: {
+            let p = s.library.describe_progress();
+            crate::views::ExtrinsicView {
+                described: p.described,
+                pending: p.pending,
+                undescribable: p.undescribable,
+            }
+        },
         shapes: s.library.len(),
         queue: s.worker.queue_len(),
         processing: s.worker.busy(),

@@ -252,7 +252,7 @@ impl From<&RankingInfo> for RankingView {
 pub struct SearchView {
     /// Nearest first.
     pub matches: Vec<MatchView>,
-    /// `ssbof`, `bof`, `shapedna` or `extrinsic`.
+    /// `ssbof`, `bof`, `shapedna`, `extrinsic` or `fused`.
     pub method: String,
     /// The vocabulary version the distances were computed under (null for
     /// Shape DNA without a vocabulary).
@@ -333,6 +333,14 @@ pub struct VocabularyView {
     pub versions: Vec<u32>,
 }
 
+/// Where the extrinsic descriptors of the library stand (`/health`).
+#[derive(Serialize, ToSchema)]
+pub struct ExtrinsicView {
+    pub described: usize,
+    pub pending: usize,
+    pub undescribable: usize,
+}
+
 #[derive(Serialize, ToSchema)]
 pub struct Health {
     /// `ok`; `starting` while the neighbourhood radii are computed after a
@@ -346,6 +354,10 @@ pub struct Health {
     pub ready: bool,
     /// Which ranking BoF and SS-BoF searches get now.
     pub ranking: RankingView,
+    /// Extrinsic descriptors: shapes that have one, that are still being
+    /// described from their kept uploads (stored before heatseek computed
+    /// it), and that cannot be (upload not kept, no surface).
+    pub extrinsic: ExtrinsicView,
     pub shapes: usize,
     /// Tasks waiting.
     pub queue: usize,

@@ -20,7 +20,9 @@
 
 mod checkpoint;
 mod commit;
+mod describe;
 mod follow;
+mod fused;
 mod radii;
 mod retrain;
 mod search;
@@ -37,6 +39,9 @@ use heatseek_index::Index;
 use heatseek_store::{ShapeId, Store, VocabularyRecord};
 
 pub use commit::PreparedCommit;
+pub(super) use describe::Undescribable;
+pub use describe::{spawn_describer, DescribeProgress};
+pub use fused::{SURE_COUNT, SURE_DISTANCE};
 pub use radii::{spawn_radii_builder, RankingInfo};
 pub use status::{FeedStatus, StuckChange};
 pub use types::{
@@ -74,6 +79,8 @@ pub struct Library {
     follower: Mutex<Follower>,
     /// Whether the search indexes are kept ([`Library::open_for_ingest`]).
     indexes: bool,
+    /// Shapes whose extrinsic descriptor cannot be recomputed.
+    undescribable: Undescribable,
 }
 
 impl Library {
@@ -196,6 +203,7 @@ impl Library {
             follow: Mutex::new(()),
             follower: Mutex::new(Follower::default()),
             indexes,
+            undescribable: Default::default(),
         })
     }
 

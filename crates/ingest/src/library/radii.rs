@@ -64,6 +64,8 @@ impl RankingInfo {
             Method::Extrinsic => {
                 return plain("the extrinsic descriptor is ranked by its plain L1 distance".into())
             }
+            // (SS-BoF's ranking where SS-BoF is sure, see library/fused.rs)
+            Method::Fused => return RankingInfo::of(s, Method::Ssbof, ranking),
             Method::Ssbof | Method::Bof => {}
         }
         if k == 0 {

@@ -39,6 +39,23 @@ impl Library {
     ) -> Result<SearchResult, LibraryError> {
         let s = self.read();
         let fresh;
+        if method == Method::Fused {
+            // The bag side under the current vocabulary, if there is one.
+            let encoding = match (&s.vocabulary, &query.encoding, query.vocabulary) {
+                (None, _, _) => None,
+                (Some(v), Some(e), Some(qv)) if qv == v.version => Some(e.clone()),
+                (Some(v), _, _) => Some(reencode_query(&v.vocabulary, v.ssbof_time)?),
+            };
+            let bag = encoding.map(|e| self.ranked(&e.ssbof));
+            return self.rank_fused(
+                &s,
+                bag.as_deref(),
+                query.extrinsic.as_deref(),
+                k,
+                collection,
+                exclude,
+            );
+        }
         let encoding = if method.needs_vocabulary() {
             let Some(v) = &s.vocabulary else {
                 return Err(LibraryError::NoVocabulary(method.name()));
@@ -56,6 +73,7 @@ impl Library {
         let vector = match method {
             Method::Shapedna => query.shape_dna.clone(),
             Method::Extrinsic => query.extrinsic.clone().ok_or(LibraryError::NoExtrinsic)?,
+            Method::Fused => unreachable!("ranked above"),
             Method::Bof => self.ranked(&encoding.unwrap().bof),
             Method::Ssbof => self.ranked(&encoding.unwrap().ssbof),
         };
@@ -153,6 +171,15 @@ impl Library {
         let s = self.read();
         if !s.shapes.contains_key(&id) {
             return Err(LibraryError::ShapeNotFound(id));
+        }
+        if method == Method::Fused {
+            let bag = s
+                .ssbof
+                .as_ref()
+                .and_then(|i| i.get(id))
+                .map(<[f32]>::to_vec);
+            let form = s.extrinsic.get(id).map(<[f32]>::to_vec);
+            return self.rank_fused(&s, bag.as_deref(), form.as_deref(), k, collection, Some(id));
         }
         let Some(index) = s.index(method) else {
             return Err(LibraryError::NoVocabulary(method.name()));

@@ -91,6 +91,8 @@ impl Snapshot {
         match method {
             Method::Shapedna => Some(&self.dna),
             Method::Extrinsic => Some(&self.extrinsic),
+            // (its bag side; the extrinsic side is `extrinsic`)
+            Method::Fused => self.ssbof.as_ref(),
             Method::Bof => self.bof.as_ref(),
             Method::Ssbof => self.ssbof.as_ref(),
         }

@@ -19,6 +19,9 @@ pub enum Method {
     /// The model's overall form: the depth-buffer descriptor of
     /// `heatseek-extrinsic`, L1 (docs/studies/2026-12-22-extrinsic.md).
     Extrinsic,
+    /// SS-BoF and the extrinsic descriptor, switched per query by how sure
+    /// SS-BoF is of its nearest (`library/fused.rs`).
+    Fused,
 }
 
 impl Method {
@@ -28,11 +31,12 @@ impl Method {
             Method::Bof => "bof",
             Method::Shapedna => "shapedna",
             Method::Extrinsic => "extrinsic",
+            Method::Fused => "fused",
         }
     }
 
     pub fn needs_vocabulary(self) -> bool {
-        !matches!(self, Method::Shapedna | Method::Extrinsic)
+        !matches!(self, Method::Shapedna | Method::Extrinsic | Method::Fused)
     }
 }
 
@@ -44,8 +48,9 @@ impl std::str::FromStr for Method {
             "bof" => Ok(Method::Bof),
             "shapedna" | "shape-dna" | "dna" => Ok(Method::Shapedna),
             "extrinsic" | "depth-buffer" | "dbd" => Ok(Method::Extrinsic),
+            "fused" => Ok(Method::Fused),
             other => Err(format!(
-                "unknown method `{other}` (expected ssbof, bof, shapedna or extrinsic)"
+                "unknown method `{other}` (expected ssbof, bof, shapedna, extrinsic or fused)"
             )),
         }
     }

@@ -175,11 +175,13 @@ fn ingest_search_retrain_delete_and_reopen() {
         // copies of the tori and of the ellipsoids find each other.
         for &id in &ids[3..] {
             let me = library.store().shape(id).unwrap().unwrap().name;
-            let top = names(&library, id, Method::Extrinsic, 2);
-            assert!(
-                top.iter().all(|n| class(n) == class(&me)),
-                "extrinsic: {me} → {top:?}"
-            );
+            for method in [Method::Extrinsic, Method::Fused] {
+                let top = names(&library, id, method, 2);
+                assert!(
+                    top.iter().all(|n| class(n) == class(&me)),
+                    "{method:?}: {me} → {top:?}"
+                );
+            }
         }
         // k as large as the library ranks all of it (itself excluded).
         let all = library.similar(ids[0], Method::Ssbof, 1000, None).unwrap();

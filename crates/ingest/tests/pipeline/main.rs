@@ -9,5 +9,6 @@ mod common;
 
 mod bounded;
 mod everyday;
+mod extrinsic;
 mod library;
 mod resolution;
