@@ -269,6 +269,26 @@ pub fn run(args: &ExtrinsicArgs) -> anyhow::Result<ExitCode> {
                     format!("sure-min({} < {tau}, {})", methods[e].0, methods[1].0),
                     sure_min,
                 ));
+                // As `method=fused` ranks: t divided by the query's own
+                // radius (mean of its k nearest) times c, the unit factor.
+                let t_plain = &methods[1].1;
+                let r_q: Vec<f64> = radii(t_plain, args.k);
+                for c in [0.25, 0.5, 1.0, 2.0] {
+                    let lib: Matrix = (0..n)
+                        .map(|i| {
+                            let mut near: Vec<f64> =
+                                (0..n).filter(|&j| j != i).map(|j| raw[i][j]).collect();
+                            near.sort_by(f64::total_cmp);
+                            let w = near.iter().take(3).filter(|&&d| d < tau).count() as f64 / 3.0;
+                            (0..n)
+                                .map(|j| {
+                                    w * a[i][j] + (1.0 - w) * c * t_plain[i][j] / r_q[i].max(1e-20)
+                                })
+                                .collect()
+                        })
+                        .collect();
+                    fused.push((format!("library-fused(τ {tau}, c {c})"), lib));
+                }
                 // Per query: a query with `m` or more shapes that NAME is
                 // sure of (plain distance below τ) is ranked by NAME, the
                 // others by the extrinsic descriptor; "soft": weighted by
@@ -359,18 +379,20 @@ pub fn run(args: &ExtrinsicArgs) -> anyhow::Result<ExitCode> {
 
     let mut report = Vec::new();
     println!(
-        "| method ({} models, part {}) | NN | FT | ST | mAP | DCG |\n|---|---|---|---|---|---|",
+        "| method ({} models, part {}) | NN | FT | ST | mAP | DCG | FPR @ FNR 1% |\n|---|---|---|---|---|---|---|",
         n, args.part
     );
     for (name, m) in &methods {
         let s = scores(m, &classes);
+        let tail = fpr_at_fnr(m, &classes, 0.01);
         println!(
-            "| {name} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} |",
+            "| {name} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} |",
             100.0 * s[0],
             100.0 * s[1],
             100.0 * s[2],
             100.0 * s[3],
-            100.0 * s[4]
+            100.0 * s[4],
+            100.0 * tail
         );
         report.push(json!({"method": name, "nn": s[0], "ft": s[1], "st": s[2], "map": s[3], "dcg": s[4], "queries": s[5]}));
     }
@@ -394,6 +416,33 @@ pub fn run(args: &ExtrinsicArgs) -> anyhow::Result<ExitCode> {
         )?;
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The share of different-class pairs accepted by the one distance
+/// threshold that rejects `fnr` of the same-class pairs (every ordered pair
+/// of the matrix, itself left out): the far tail of a ROC over all queries.
+fn fpr_at_fnr(m: &Matrix, classes: &[&str], fnr: f64) -> f64 {
+    let n = classes.len();
+    let mut same = Vec::new();
+    let mut other = Vec::new();
+    for q in 0..n {
+        for j in 0..n {
+            if j != q {
+                if classes[j] == classes[q] {
+                    same.push(m[q][j]);
+                } else {
+                    other.push(m[q][j]);
+                }
+            }
+        }
+    }
+    if same.is_empty() || other.is_empty() {
+        return 0.0;
+    }
+    same.sort_by(f64::total_cmp);
+    let at = ((1.0 - fnr) * (same.len() - 1) as f64).round() as usize;
+    let threshold = same[at.min(same.len() - 1)];
+    other.iter().filter(|&&d| d <= threshold).count() as f64 / other.len() as f64
 }
 
 /// NN, FT, ST, mAP, DCG and the query count of the matrix `m` (each row a
