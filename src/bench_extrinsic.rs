@@ -469,12 +469,35 @@ fn scores(m: &Matrix, classes: &[&str]) -> [f64; 6] {
     ]
 }
 
+/// Row `q` of `m` without its diagonal, ascending.
+fn sorted_row(m: &Matrix, q: usize) -> Vec<f64> {
+    let mut row: Vec<f64> = (0..m.len()).filter(|&j| j != q).map(|j| m[q][j]).collect();
+    row.sort_by(f64::total_cmp);
+    row
+}
+
+/// Row by row, (w_a·a + w_b·b) / (w_a + w_b) with the query's weights
+/// `weights(q)` (equal where both are 0).
+fn weighted(a: &Matrix, b: &Matrix, weights: impl Fn(usize) -> (f64, f64)) -> Matrix {
+    (0..a.len())
+        .map(|q| {
+            let (wa, wb) = weights(q);
+            let s = wa + wb;
+            let (wa, wb) = if s > 0.0 {
+                (wa / s, wb / s)
+            } else {
+                (0.5, 0.5)
+            };
+            (0..a.len()).map(|j| wa * a[q][j] + wb * b[q][j]).collect()
+        })
+        .collect()
+}
+
 /// r_x, the mean distance of x to its `k` nearest others.
 fn radii(m: &Matrix, k: usize) -> Vec<f64> {
     (0..m.len())
         .map(|i| {
-            let mut row: Vec<f64> = (0..m.len()).filter(|&j| j != i).map(|j| m[i][j]).collect();
-            row.sort_by(f64::total_cmp);
+            let row = sorted_row(m, i);
             let k = k.min(row.len()).max(1);
             row[..k].iter().sum::<f64>() / k as f64
         })
@@ -499,22 +522,13 @@ fn contextual(m: &Matrix, k: usize) -> Matrix {
 /// distances summed with those weights.
 fn adaptive_fusion(a: &Matrix, b: &Matrix, k: usize) -> Matrix {
     let separation = |m: &Matrix, q: usize| {
-        let mut row: Vec<f64> = (0..m.len()).filter(|&j| j != q).map(|j| m[q][j]).collect();
-        row.sort_by(f64::total_cmp);
+        let row = sorted_row(m, q);
         let k = k.min(row.len()).max(1);
         let near = row[..k].iter().sum::<f64>() / k as f64;
         let median = row[row.len() / 2];
         (median / near.max(f64::MIN_POSITIVE) - 1.0).max(0.0)
     };
-    (0..a.len())
-        .map(|q| {
-            let (wa, wb) = (separation(a, q), separation(b, q));
-            let s = (wa + wb).max(f64::MIN_POSITIVE);
-            (0..a.len())
-                .map(|j| (wa * a[q][j] + wb * b[q][j]) / s)
-                .collect()
-        })
-        .collect()
+    weighted(a, b, |q| (separation(a, q), separation(b, q)))
 }
 
 /// Per-query weights from how tightly each descriptor's nearest `k` of the
@@ -547,18 +561,7 @@ fn adaptive_clustering(a: &Matrix, b: &Matrix, k: usize, power: f64) -> Matrix {
         (hits as f64 / pairs as f64).powf(power)
     };
     let (na, nb) = (knn(a), knn(b));
-    (0..a.len())
-        .map(|q| {
-            let (wa, wb) = (clustering(&na, q), clustering(&nb, q));
-            let s = wa + wb;
-            let (wa, wb) = if s > 0.0 {
-                (wa / s, wb / s)
-            } else {
-                (0.5, 0.5)
-            };
-            (0..a.len()).map(|j| wa * a[q][j] + wb * b[q][j]).collect()
-        })
-        .collect()
+    weighted(a, b, |q| (clustering(&na, q), clustering(&nb, q)))
 }
 
 /// Per-query weights from the query's own score curve (after Zheng et
@@ -567,22 +570,13 @@ fn adaptive_clustering(a: &Matrix, b: &Matrix, k: usize, power: f64) -> Matrix {
 /// the median) gets w = 1 − near/median, one whose curve is flat about 0.
 fn adaptive_near(a: &Matrix, b: &Matrix, k: usize) -> Matrix {
     let weight = |m: &Matrix, q: usize| {
-        let mut row: Vec<f64> = (0..m.len()).filter(|&j| j != q).map(|j| m[q][j]).collect();
-        row.sort_by(f64::total_cmp);
+        let row = sorted_row(m, q);
         let k = k.min(row.len()).max(1);
         let near = row[..k].iter().sum::<f64>() / k as f64;
         let median = row[row.len() / 2].max(f64::MIN_POSITIVE);
         (1.0 - near / median).clamp(0.0, 1.0)
     };
-    (0..a.len())
-        .map(|q| {
-            let (wa, wb) = (weight(a, q), weight(b, q));
-            let s = (wa + wb).max(f64::MIN_POSITIVE);
-            (0..a.len())
-                .map(|j| (wa * a[q][j] + wb * b[q][j]) / s)
-                .collect()
-        })
-        .collect()
+    weighted(a, b, |q| (weight(a, q), weight(b, q)))
 }
 
 /// The rows and columns `paths` of a `heatseek eval --distances` matrix.

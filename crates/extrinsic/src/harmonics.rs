@@ -80,23 +80,10 @@ pub fn spherical_harmonic_descriptor(
     // smooth function of the surface (the paper uses exp(−d²) of the
     // distance transform to the same end).
     let mut grid = vec![0.0f64; g * g * g];
-    let at = |x: usize, y: usize, z: usize| (z * g + y) * g + x;
     for (p, &w) in points.iter().zip(&weights) {
         let q: [f64; 3] = std::array::from_fn(|k| (p[k] - c[k]) * unit + half - 0.5);
-        if q.iter().any(|&x| x < 0.0 || x >= (g - 1) as f64) {
-            continue;
-        }
-        let i = q.map(|x| x.floor() as usize);
-        let f: [f64; 3] = std::array::from_fn(|k| q[k] - i[k] as f64);
-        for dz in 0..2 {
-            for dy in 0..2 {
-                for dx in 0..2 {
-                    let wt = (if dx == 1 { f[0] } else { 1.0 - f[0] })
-                        * (if dy == 1 { f[1] } else { 1.0 - f[1] })
-                        * (if dz == 1 { f[2] } else { 1.0 - f[2] });
-                    grid[at(i[0] + dx, i[1] + dy, i[2] + dz)] += w * wt;
-                }
-            }
+        for (cell, wt) in trilinear(q, g) {
+            grid[cell] += w * wt;
         }
     }
     if params.occupancy {
@@ -106,24 +93,9 @@ pub fn spherical_harmonic_descriptor(
     blur(&mut grid, g, params.blur.clamp(0.25, 8.0));
 
     let sample = |p: [f64; 3]| -> f64 {
-        let q = p.map(|x| x + half - 0.5);
-        if q.iter().any(|&x| x < 0.0 || x >= (g - 1) as f64) {
-            return 0.0;
-        }
-        let i = q.map(|x| x.floor() as usize);
-        let f: [f64; 3] = std::array::from_fn(|k| q[k] - i[k] as f64);
-        let mut s = 0.0;
-        for dz in 0..2 {
-            for dy in 0..2 {
-                for dx in 0..2 {
-                    let wt = (if dx == 1 { f[0] } else { 1.0 - f[0] })
-                        * (if dy == 1 { f[1] } else { 1.0 - f[1] })
-                        * (if dz == 1 { f[2] } else { 1.0 - f[2] });
-                    s += wt * grid[at(i[0] + dx, i[1] + dy, i[2] + dz)];
-                }
-            }
-        }
-        s
+        trilinear(p.map(|x| x + half - 0.5), g)
+            .map(|(cell, wt)| wt * grid[cell])
+            .sum()
     };
 
     let bands = params.bands.clamp(1, 64);
@@ -227,6 +199,21 @@ fn normalized_legendre(bands: usize, x: f64) -> Vec<f64> {
 }
 
 /// A separable Gaussian blur of the `g`³ grid, σ in grid units.
+/// The eight cells of a `g`³ grid (index (z·g + y)·g + x) around the point
+/// `q` in cell units, with their trilinear weights; none outside the grid.
+fn trilinear(q: [f64; 3], g: usize) -> impl Iterator<Item = (usize, f64)> {
+    let inside = q.iter().all(|&x| x >= 0.0 && x < (g - 1) as f64);
+    let i = q.map(|x| x.floor() as usize);
+    let f: [f64; 3] = std::array::from_fn(|k| q[k] - i[k] as f64);
+    (0..8usize).filter(move |_| inside).map(move |corner| {
+        let d = [corner & 1, (corner >> 1) & 1, corner >> 2];
+        let wt: f64 = (0..3)
+            .map(|k| if d[k] == 1 { f[k] } else { 1.0 - f[k] })
+            .product();
+        (((i[2] + d[2]) * g + i[1] + d[1]) * g + i[0] + d[0], wt)
+    })
+}
+
 fn blur(grid: &mut [f64], g: usize, sigma: f64) {
     let radius = (3.0 * sigma).ceil() as i64;
     let kernel: Vec<f64> = (-radius..=radius)

@@ -67,6 +67,28 @@ fn abort<T>(e: StoreError) -> TxResult<T> {
     Err(ConflictableTransactionError::Abort(e))
 }
 
+/// A batch removing every key of `tree` (keyed by a big-endian vocabulary
+/// version first) whose version is not `keep`, and how many.
+fn other_versions(
+    tree: &sled::Tree,
+    keep: Option<VocabularyVersion>,
+) -> Result<(sled::Batch, usize)> {
+    let mut b = sled::Batch::default();
+    let mut n = 0;
+    for key in tree.iter().keys() {
+        let key = key?;
+        let version = key
+            .get(..4)
+            .and_then(|v| <[u8; 4]>::try_from(v).ok())
+            .map(u32::from_be_bytes);
+        if version != keep {
+            b.remove(key);
+            n += 1;
+        }
+    }
+    Ok((b, n))
+}
+
 fn read_u64(v: Option<sled::IVec>) -> u64 {
     v.and_then(|v| <[u8; 8]>::try_from(v.as_ref()).ok())
         .map(u64::from_be_bytes)
@@ -583,32 +605,8 @@ impl Store for SledStore {
     }
 
     fn retain_encodings(&self, keep: Option<VocabularyVersion>) -> Result<usize> {
-        let mut b = sled::Batch::default();
-        let mut n = 0;
-        for key in self.encodings.iter().keys() {
-            let key = key?;
-            let version = key
-                .get(..4)
-                .and_then(|v| <[u8; 4]>::try_from(v).ok())
-                .map(u32::from_be_bytes);
-            if version != keep {
-                b.remove(key);
-                n += 1;
-            }
-        }
-        let mut r = sled::Batch::default();
-        let mut pieces = 0;
-        for key in self.radii.iter().keys() {
-            let key = key?;
-            let version = key
-                .get(..4)
-                .and_then(|v| <[u8; 4]>::try_from(v).ok())
-                .map(u32::from_be_bytes);
-            if version != keep {
-                r.remove(key);
-                pieces += 1;
-            }
-        }
+        let (b, n) = other_versions(&self.encodings, keep)?;
+        let (r, pieces) = other_versions(&self.radii, keep)?;
         if pieces > 0 {
             self.radii.apply_batch(r)?;
         }

@@ -45,11 +45,11 @@ impl Library {
         if !self.indexes {
             return DescribeProgress::default();
         }
+        // (from the few given up, not the whole library: /health asks)
         let described = s.extrinsic.len();
-        let undescribable = s
-            .shapes
-            .keys()
-            .filter(|id| given_up.contains(id) && s.extrinsic.get(**id).is_none())
+        let undescribable = given_up
+            .iter()
+            .filter(|id| s.shapes.contains_key(id) && s.extrinsic.get(**id).is_none())
             .count();
         DescribeProgress {
             described,
@@ -71,15 +71,12 @@ impl Library {
                 .lock()
                 .unwrap_or_else(|e| e.into_inner());
             let s = self.read();
-            let mut ids: Vec<ShapeId> = s
-                .shapes
+            s.shapes
                 .keys()
                 .filter(|id| s.extrinsic.get(**id).is_none() && !given_up.contains(id))
+                .take(max)
                 .copied()
-                .collect();
-            ids.sort_unstable();
-            ids.truncate(max);
-            ids
+                .collect()
         };
         let mut described = 0;
         for id in todo {
@@ -157,7 +154,7 @@ pub fn spawn_describer(
                     }
                     return;
                 }
-                if let Err(e) = library.describe_step(8, &load) {
+                if let Err(e) = library.describe_step(32, &load) {
                     tracing::warn!(error = %e, "describing stored shapes: trying again in 5 s");
                     drop(library);
                     std::thread::sleep(Duration::from_secs(5));

@@ -27,8 +27,9 @@ use std::collections::HashMap;
 use heatseek_index::{Filter, Index};
 use heatseek_store::ShapeId;
 
+use super::search::{filter_of, matches_of};
 use super::snapshot::Snapshot;
-use super::types::{LibraryError, Match, Method, SearchResult};
+use super::types::{LibraryError, Method, SearchResult};
 use super::Library;
 
 /// The plain SS-BoF distance (Hellinger L1 of the bags of the default
@@ -78,21 +79,15 @@ impl Library {
                 None => Err(LibraryError::NoExtrinsic),
             };
         };
-        let filter = match collection {
-            None => Filter::All,
-            Some(c) => match s.collections.get(c) {
-                Some(&t) => Filter::Tag(t),
-                None => {
-                    return Ok(relabel(self.rank(
-                        s,
-                        Method::Extrinsic,
-                        extrinsic,
-                        k,
-                        collection,
-                        exclude,
-                    )?))
-                }
-            },
+        let vocabulary = s.vocabulary.as_ref().map(|v| v.version);
+        let ranking = super::RankingInfo::of(s, Method::Ssbof, &self.ranking);
+        let Some(filter) = filter_of(s, collection) else {
+            return Ok(SearchResult {
+                matches: Vec::new(),
+                method: Method::Fused,
+                vocabulary,
+                ranking,
+            });
         };
         let w = match (bag, ssbof) {
             (Some(b), Some(index)) => ssbof_weight(index, b, exclude)?,
@@ -108,14 +103,20 @@ impl Library {
                 exclude,
             )?));
         }
-        let r_q = extrinsic_scale(&s.extrinsic, extrinsic, self.ranking.neighbourhood, exclude)?;
+        let n = self.ranking.neighbourhood.max(1);
         let want = k.saturating_add(exclude.is_some() as usize);
-        let mut scored: Vec<(ShapeId, f32)> = if w <= 0.0 {
-            s.extrinsic
-                .search(extrinsic, want, filter)?
-                .into_iter()
-                .map(|h| (h.id, h.distance / r_q))
-                .collect()
+        let scored: Vec<(ShapeId, f32)> = if w <= 0.0 {
+            // One scan serves r_q (over the whole library) and the answer.
+            let head = s
+                .extrinsic
+                .search(extrinsic, want.max(n + 2), Filter::All)?;
+            let r_q = extrinsic_scale(&head, n, exclude);
+            let hits = if filter == Filter::All {
+                head
+            } else {
+                s.extrinsic.search(extrinsic, want, filter)?
+            };
+            hits.into_iter().map(|h| (h.id, h.distance / r_q)).collect()
         } else {
             // A mixed query: both whole rankings (rare: a query with one or
             // two sure neighbours).
@@ -129,9 +130,9 @@ impl Library {
                 true,
                 &self.ranking,
             )?;
-            let forms: HashMap<ShapeId, f32> = s
-                .extrinsic
-                .search(extrinsic, all, filter)?
+            let forms = s.extrinsic.search(extrinsic, all, Filter::All)?;
+            let r_q = extrinsic_scale(&forms, n, exclude);
+            let forms: HashMap<ShapeId, f32> = forms
                 .into_iter()
                 .map(|h| (h.id, h.distance / r_q))
                 .collect();
@@ -143,29 +144,13 @@ impl Library {
                 })
                 .collect();
             scored.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
-            scored.truncate(want);
             scored
         };
-        scored.retain(|(id, _)| Some(*id) != exclude);
-        scored.truncate(k);
-        let matches = scored
-            .into_iter()
-            .enumerate()
-            .map(|(i, (id, distance))| Match {
-                id,
-                name: s
-                    .shapes
-                    .get(&id)
-                    .map_or_else(String::new, |e| e.name.to_string()),
-                distance,
-                rank: i + 1,
-            })
-            .collect();
         Ok(SearchResult {
-            matches,
+            matches: matches_of(s, scored, k, exclude),
             method: Method::Fused,
-            vocabulary: s.vocabulary.as_ref().map(|v| v.version),
-            ranking: super::RankingInfo::of(s, Method::Ssbof, &self.ranking),
+            vocabulary,
+            ranking,
         })
     }
 }
@@ -188,25 +173,22 @@ fn ssbof_weight(index: &Index, bag: &[f32], exclude: Option<ShapeId>) -> Result<
     Ok(sure as f32 / SURE_COUNT as f32)
 }
 
-/// r_q of the module: the mean extrinsic distance of the query to its `k`
-/// nearest (itself and an exact copy left out); 1 where it is 0 or there is
-/// none.
-fn extrinsic_scale(
-    index: &Index,
-    query: &[f32],
-    k: usize,
-    exclude: Option<ShapeId>,
-) -> Result<f32, LibraryError> {
-    let k = k.max(1);
-    let hits = index.search(query, k + 2, Filter::All)?;
+/// r_q of the module from the query's nearest extrinsic `hits` (of the
+/// whole library, nearest first): the mean distance to its `k` nearest,
+/// itself and an exact copy left out; 1 where it is 0 or there is none.
+fn extrinsic_scale(hits: &[heatseek_index::Hit], k: usize, exclude: Option<ShapeId>) -> f32 {
     let near: Vec<f32> = hits
         .iter()
         .filter(|h| Some(h.id) != exclude && h.distance > 0.0)
-        .take(k)
+        .take(k.max(1))
         .map(|h| h.distance)
         .collect();
     let r = near.iter().sum::<f32>() / near.len().max(1) as f32;
-    Ok(if r > 0.0 && r.is_finite() { r } else { 1.0 })
+    if r > 0.0 && r.is_finite() {
+        r
+    } else {
+        1.0
+    }
 }
 
 #[cfg(test)]
@@ -242,14 +224,15 @@ mod tests {
 
     #[test]
     fn the_extrinsic_scale_is_the_mean_to_the_nearest_without_the_query() {
+        let scale = |i: &Index, k: usize, exclude: Option<u64>| {
+            let hits = i.search(&[0.0, 0.0], k + 2, Filter::All).unwrap();
+            extrinsic_scale(&hits, k, exclude)
+        };
         let i = index(&[(7, 0.0), (1, 1.0), (2, 3.0), (3, 8.0)]);
-        assert_eq!(extrinsic_scale(&i, &[0.0, 0.0], 2, Some(7)).unwrap(), 2.0);
+        assert_eq!(scale(&i, 2, Some(7)), 2.0);
         // An exact copy at 0 is left out too; nothing left: 1.
-        assert_eq!(extrinsic_scale(&i, &[0.0, 0.0], 2, None).unwrap(), 2.0);
+        assert_eq!(scale(&i, 2, None), 2.0);
         let lone = index(&[(7, 0.0)]);
-        assert_eq!(
-            extrinsic_scale(&lone, &[0.0, 0.0], 25, Some(7)).unwrap(),
-            1.0
-        );
+        assert_eq!(scale(&lone, 25, Some(7)), 1.0);
     }
 }

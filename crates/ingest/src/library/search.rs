@@ -100,19 +100,13 @@ impl Library {
         let Some(index) = s.index(method) else {
             return Err(LibraryError::NoVocabulary(method.name()));
         };
-        let filter = match collection {
-            None => Filter::All,
-            Some(c) => match s.collections.get(c) {
-                Some(&t) => Filter::Tag(t),
-                None => {
-                    return Ok(SearchResult {
-                        matches: Vec::new(),
-                        method,
-                        vocabulary: version,
-                        ranking,
-                    })
-                }
-            },
+        let Some(filter) = filter_of(s, collection) else {
+            return Ok(SearchResult {
+                matches: Vec::new(),
+                method,
+                vocabulary: version,
+                ranking,
+            });
         };
         let hits = crate::ranking::rank(
             index,
@@ -123,35 +117,8 @@ impl Library {
             method.needs_vocabulary(),
             &self.ranking,
         )?;
-        let hits: Vec<heatseek_index::Hit> = hits
-            .into_iter()
-            .enumerate()
-            .map(|(i, (id, distance))| heatseek_index::Hit {
-                id,
-                distance,
-                rank: i + 1,
-            })
-            .collect();
-        let mut matches = Vec::with_capacity(hits.len());
-        for h in hits {
-            if Some(h.id) == exclude {
-                continue;
-            }
-            if matches.len() == k {
-                break;
-            }
-            matches.push(Match {
-                id: h.id,
-                name: s
-                    .shapes
-                    .get(&h.id)
-                    .map_or_else(String::new, |e| e.name.to_string()),
-                distance: h.distance,
-                rank: matches.len() + 1,
-            });
-        }
         Ok(SearchResult {
-            matches,
+            matches: matches_of(s, hits, k, exclude),
             method,
             vocabulary: version,
             ranking,
@@ -190,4 +157,37 @@ impl Library {
             .to_vec();
         self.rank(&s, method, &vector, k, collection, Some(id))
     }
+}
+
+/// The index filter of a search within `collection` (`None`: a collection
+/// no shape is in, so nothing can match).
+pub(super) fn filter_of(s: &Snapshot, collection: Option<&str>) -> Option<Filter> {
+    match collection {
+        None => Some(Filter::All),
+        Some(c) => s.collections.get(c).map(|&t| Filter::Tag(t)),
+    }
+}
+
+/// The answer's matches: `hits` (id, distance) ascending, `exclude` (the
+/// query itself) left out, at most `k`, named and ranked from 1.
+pub(super) fn matches_of(
+    s: &Snapshot,
+    hits: impl IntoIterator<Item = (ShapeId, f32)>,
+    k: usize,
+    exclude: Option<ShapeId>,
+) -> Vec<Match> {
+    hits.into_iter()
+        .filter(|(id, _)| Some(*id) != exclude)
+        .take(k)
+        .enumerate()
+        .map(|(i, (id, distance))| Match {
+            id,
+            name: s
+                .shapes
+                .get(&id)
+                .map_or_else(String::new, |e| e.name.to_string()),
+            distance,
+            rank: i + 1,
+        })
+        .collect()
 }
