@@ -41,7 +41,7 @@ fn processed(m: &Mesh) -> Processed {
 
 #[test]
 fn one_surface_gets_one_treatment_and_one_spectrum_at_every_resolution() {
-    let ladder: Vec<(usize, Processed)> = [10usize, 20, 60, 170, 200]
+    let ladder: Vec<(usize, Processed)> = [10usize, 20, 40, 60, 170, 200]
         .into_iter()
         .map(|n| (n, processed(&ladder_model(n))))
         .collect();

@@ -30,3 +30,20 @@ pub fn drop_degenerate(mesh: Mesh) -> (Mesh, usize) {
     let (vertices, faces, _) = crate::repair::compact_owned(mesh.vertices, keep);
     (Mesh { vertices, faces }, dropped)
 }
+
+/// The triangles of a meshoptimizer index list, without degenerate ones or
+/// repeats of the same three vertices (a folded pair, which the Laplacian
+/// would count twice).
+pub(crate) fn distinct_faces(indices: &[u32]) -> Vec<[u32; 3]> {
+    let mut seen = std::collections::HashSet::with_capacity(indices.len() / 3);
+    indices
+        .chunks_exact(3)
+        .map(|t| [t[0], t[1], t[2]])
+        .filter(|t| t[0] != t[1] && t[1] != t[2] && t[2] != t[0])
+        .filter(|f| {
+            let mut k = *f;
+            k.sort_unstable();
+            seen.insert(k)
+        })
+        .collect()
+}

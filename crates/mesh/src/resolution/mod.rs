@@ -5,10 +5,7 @@
 //! Laplacian is built every mesh is brought into a vertex band
 //! [`ResolutionOptions::min_vertices`, `max_vertices`]:
 //!
-//! 0. a mesh of more than [`CLUSTER_ABOVE`] × the band is first
-//!    **clustered** to [`CLUSTER_TO`] × the band ([`simplify`]'s vertex
-//!    clustering); every step below then treats it as any other mesh;
-//!    faces of no area are **dropped** ([`drop_degenerate`]);
+//! 0. faces of no area are **dropped** ([`drop_degenerate`]);
 //! 1. **split** at non-manifold vertices and edges
 //!    ([`crate::nonmanifold::split_nonmanifold`], with `split_nonmanifold`),
 //!    so that sheets touching in a point or along an edge of three or more
@@ -23,10 +20,13 @@
 //!    boundary loops short against their part's size get a fan, so that a
 //!    hole's rim (where heat piles up under the Neumann condition) does not
 //!    describe the shape; borders, and slits of no area, stay open;
-//! 4. **simplified** above the band ([`simplify`]): quadric-error edge
+//! 4. **simplified** above the band ([`simplify`]): above
+//!    [`CLUSTER_ABOVE`] × the band first **clustered** to [`CLUSTER_TO`] ×
+//!    the band on a grid fixed in the canonical frame (local decisions, so
+//!    that a float32 copy gets the same mesh), then quadric-error edge
 //!    collapse (meshoptimizer, with its regularization for well-shaped
-//!    triangles), which keeps boundaries and topology; vertex clustering only
-//!    when collapses cannot reach the target;
+//!    triangles), which keeps boundaries and topology; meshoptimizer's
+//!    vertex clustering only when collapses cannot reach the target;
 //! 5. **refined** below it ([`refine`]): conforming red–green splits of
 //!    every edge longer than the edge length of a uniform mesh of
 //!    `min_vertices` vertices, so an 8-vertex cube gets a meaningful
@@ -47,6 +47,7 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 mod bridge;
+mod cells;
 mod degenerate;
 mod gaps;
 mod grid;
@@ -62,7 +63,7 @@ pub use degenerate::drop_degenerate;
 pub use gaps::close_gaps;
 pub use pose::{canonical_pose, Frame};
 pub use refine::refine;
-pub use simplify::{simplify, Simplified, CLUSTER_ABOVE, CLUSTER_TO};
+pub use simplify::{simplify, Simplified, CLUSTER_ABOVE, CLUSTER_TO, SLOPPY_TO, UNSORTED_ABOVE};
 
 use crate::topology::connected_components;
 use crate::vector::det3;
@@ -216,17 +217,19 @@ pub fn working_mesh_of(
 ) -> (Mesh, ResolutionReport) {
     let t = Instant::now();
     // A mesh of more than CLUSTER_ABOVE × the band is repaired (split,
-    // gaps, holes) as it came, then clustered to CLUSTER_TO × the band and
-    // put in canonical order only after that (sorting millions of vertices
-    // and faces took a fifth of the working resolution of a 5M-vertex
-    // model); repairing the clustered mesh instead cut the clustering's own
-    // folds apart (a box of 239k vertices came out as 293 sheets whose
-    // borders blocked the collapse). So the same scan at 100k and at 200k
-    // vertices gets the same split, gaps and holes, and then an edge
-    // collapse.
-    let clustered =
-        opts.max_vertices > 0 && mesh.vertices.len() > CLUSTER_ABOVE * opts.max_vertices;
-    let (canonical, frame) = canonical_frame(mesh, !clustered);
+    // gaps, holes) as it came, then clustered to CLUSTER_TO × the band;
+    // repairing the clustered mesh instead cut the clustering's own folds
+    // apart (a box of 239k vertices came out as 293 sheets whose borders
+    // blocked the collapse). So the same scan at 20k, 100k and 200k
+    // vertices gets the same split, gaps and holes, a clustering, and then
+    // an edge collapse. Above UNSORTED_ABOVE × the band it is put in
+    // canonical order only after the clustering (sorting millions of
+    // vertices and faces took a fifth of the working resolution of a
+    // 5M-vertex model; the clustering does not depend on the order).
+    let n = mesh.vertices.len();
+    let clustered = opts.max_vertices > 0 && n > CLUSTER_ABOVE * opts.max_vertices;
+    let unsorted = opts.max_vertices > 0 && n > UNSORTED_ABOVE * opts.max_vertices;
+    let (canonical, frame) = canonical_frame(mesh, !unsorted);
     let (canonical, degenerate) = drop_degenerate(canonical);
     let mut report = ResolutionReport {
         vertices_before: mesh.vertices.len(),
@@ -240,10 +243,11 @@ pub fn working_mesh_of(
         match cluster_coarse(&repaired, opts.max_vertices) {
             Some(m) => {
                 // faces the clustering left without area
-                let (m, d) = drop_degenerate(canonical_order(m));
+                let (m, d) = drop_degenerate(m);
                 (m, true, d)
             }
-            None => (canonical_order(repaired), false, 0),
+            None if unsorted => (canonical_order(repaired), false, 0),
+            None => (repaired, false, 0),
         }
     } else {
         (repaired, false, 0)

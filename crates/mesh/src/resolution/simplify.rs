@@ -8,10 +8,11 @@
 
 use std::collections::HashMap;
 
+use super::degenerate::distinct_faces;
 use super::gaps::compact;
-use super::groups::{coordinate_groups, group_grid};
+use super::groups::{coordinate_groups, group_grid, GROUP_GRID_BITS};
 use super::pose::canonical_order;
-use crate::vector::{bounding_box, diagonal};
+use crate::vector::{bounding_box, diagonal, sub};
 use crate::Mesh;
 
 /// How [`simplify`] reached the band.
@@ -39,19 +40,24 @@ impl Simplified {
     }
 }
 
-/// Above `CLUSTER_ABOVE` × the target vertex count, a vertex-clustering pass
-/// first brings the mesh to `CLUSTER_TO` × the target. Edge collapse costs
-/// about 1.4 µs per input vertex (5.6 s on a 2M-vertex torus) while
-/// clustering is linear and cheap (0.36 s there); clustering first, then
-/// collapsing 64k vertices, took 1.04 s in all. Clustering merges what lies
-/// within one grid cell, about 1/16 of the final edge length squared in
-/// area, so the detail it can join is far below what the working mesh
-/// resolves anyway; meshes of up to 32 × the band (all of the benchmark's)
-/// never see it.
-pub const CLUSTER_ABOVE: usize = 32;
+/// Above `CLUSTER_ABOVE` × the target vertex count, a vertex clustering on
+/// a grid fixed in the canonical frame ([`super::cells`]) first brings the
+/// mesh to at most `CLUSTER_TO` × the target. Its decisions are local, so
+/// that a copy of the model rounded to float32 gets the same clustered mesh
+/// and so the same edge collapse after it: a greedy collapse of the whole
+/// mesh orders near-equal errors by the last bits of the positions, and
+/// each changed choice changes those after it (a float32 copy of TOSCA's
+/// victoria0, 45,659 vertices, kept 3,395 of its 3,997 working vertices;
+/// clustered first, all 3,984). Below it the collapse sees few enough
+/// vertices that rounding changes none of its choices (Sumner's camel,
+/// CraGL's wolf: every working vertex kept). Clustering is also linear and
+/// cheap where edge collapse costs about 1.4 µs per input vertex (5.6 s on
+/// a 2M-vertex torus). A cell is about a third of the final edge long, so
+/// the detail it joins is far below what the working mesh resolves.
+pub const CLUSTER_ABOVE: usize = 3;
 
 /// See [`CLUSTER_ABOVE`].
-pub const CLUSTER_TO: usize = 16;
+pub const CLUSTER_TO: usize = 3;
 
 /// Simplifies to at most `max_vertices` vertices (about). Returns the mesh
 /// and how it was done: above [`CLUSTER_ABOVE`] × the target a
@@ -60,9 +66,9 @@ pub const CLUSTER_TO: usize = 16;
 /// Quadric-error edge collapse keeps the original positions of the vertices
 /// it keeps (f64, untouched); meshoptimizer sees them as f32 relative to the
 /// bounding-box centre, so models far from the origin lose nothing. Vertex
-/// clustering (meshoptimizer's sloppy simplifier) also keeps original
-/// vertices, one per cell. The working resolution calls the two passes
-/// itself, with the split, the gaps and the holes between them.
+/// clustering also keeps original vertices, one per cluster. The working
+/// resolution calls the two passes itself, with the split, the gaps and the
+/// holes between them.
 pub fn simplify(mesh: &Mesh, max_vertices: usize) -> (Mesh, Simplified) {
     let n = mesh.vertices.len();
     if n <= max_vertices || mesh.faces.is_empty() {
@@ -70,7 +76,7 @@ pub fn simplify(mesh: &Mesh, max_vertices: usize) -> (Mesh, Simplified) {
     }
     if n > CLUSTER_ABOVE * max_vertices {
         if let Some(coarse) = cluster_coarse(mesh, max_vertices) {
-            let (m, how) = collapse(&canonical_order(coarse), max_vertices);
+            let (m, how) = collapse(&coarse, max_vertices);
             return (m, clustered_then(how));
         }
     }
@@ -86,48 +92,90 @@ pub(crate) fn clustered_then(how: Simplified) -> Simplified {
     }
 }
 
+/// Above this many × the target, [`cluster_coarse`] is meshoptimizer's
+/// vertex clustering to [`SLOPPY_TO`] × the target instead of the grid's,
+/// and the working resolution puts the mesh in canonical order only after
+/// it (sorting millions of vertices and faces took a fifth of the working
+/// resolution of a 5M-vertex model). With the grid's clustering above it
+/// too, the resolution ladder's 159k-vertex rung (about 13 vertices a
+/// cell) moved the coarser rungs' λ2..λ10 by up to 2.2% and its bead mode
+/// by 25% (tolerances 2% and 15%): meshoptimizer's choice by the least
+/// quadric error alone keeps more of the features there. A float32 copy of
+/// such a model does not get the same clustered mesh.
+pub const UNSORTED_ABOVE: usize = 32;
+
+/// See [`UNSORTED_ABOVE`].
+pub const SLOPPY_TO: usize = 16;
+
 /// Vertex clustering of a mesh of more than [`CLUSTER_ABOVE`] × the target
-/// to about [`CLUSTER_TO`] × the target (cells in the mesh's own frame;
-/// original vertices, one per cell). `None` when clustering leaves fewer
-/// than 4 faces. Not in canonical order.
+/// to at most [`CLUSTER_TO`] × the target ([`super::cells`]: cells in the
+/// mesh's own frame, original vertices, one per cluster, in an order of
+/// their cells), or above [`UNSORTED_ABOVE`] × to about [`SLOPPY_TO`] ×
+/// (meshoptimizer's, in canonical order). `None` when clustering leaves
+/// fewer than 4 faces (a soup of more separate pieces than the cells).
 pub(crate) fn cluster_coarse(mesh: &Mesh, max_vertices: usize) -> Option<Mesh> {
+    if mesh.vertices.len() > UNSORTED_ABOVE * max_vertices {
+        return sloppy_coarse(mesh, max_vertices).map(canonical_order);
+    }
+    let v = &mesh.vertices;
+    let area: f64 = mesh
+        .faces
+        .iter()
+        .map(|f| {
+            let [a, b, c] = f.map(|i| v[i as usize]);
+            0.5 * crate::vector::norm(crate::vector::cross(sub(b, a), sub(c, a)))
+        })
+        .sum();
+    super::cells::cluster_into(mesh, area, CLUSTER_TO * max_vertices)
+}
+
+/// meshoptimizer's vertex clustering to about [`SLOPPY_TO`] × the target
+/// (original vertices, one per cell); not in canonical order.
+fn sloppy_coarse(mesh: &Mesh, max_vertices: usize) -> Option<Mesh> {
     let n = mesh.vertices.len();
-    let positions = grouped_f32_positions(&mesh.vertices, false);
+    let (lo, hi) = bounding_box(&mesh.vertices).unwrap_or(([0.0; 3], [0.0; 3]));
+    let c = [0, 1, 2].map(|k| 0.5 * (lo[k] + hi[k]));
+    let positions: Vec<[f32; 3]> = mesh
+        .vertices
+        .iter()
+        .map(|p| [0, 1, 2].map(|k| (p[k] - c[k]) as f32))
+        .collect();
     let indices: &[u32] = mesh.faces.as_flattened();
     let faces_per_vertex = mesh.faces.len() as f64 / n.max(1) as f64;
     // meshoptimizer's asserts (whole triangles, indices in range, target ≤
     // count) hold by construction
-    let target = ((faces_per_vertex * (CLUSTER_TO * max_vertices) as f64) as usize * 3)
+    let target = ((faces_per_vertex * (SLOPPY_TO * max_vertices) as f64) as usize * 3)
         .clamp(12, indices.len());
     let clustered = meshopt::simplify_sloppy_decoder(indices, &positions, target, f32::MAX, None);
     let faces = distinct_faces(&clustered);
     (faces.len() >= 4).then(|| compact(&mesh.vertices, faces))
 }
 
+/// The collapse reads positions snapped to multiples of 2^-12 of the power
+/// of two above the diagonal, about a fortieth of the working mesh's edge:
+/// as fine as its choices need, and coarse enough that the rounding of a
+/// float32 copy moves few of them onto another multiple (at 2^-17, the
+/// grid of [`coordinate_groups`], 52 of the 94 models of the real-file
+/// corpus kept every working vertex in a float32 copy; at 2^-12, 65; at
+/// 2^-10, 34, the ties of a coarser grid broken by order instead).
+const COLLAPSE_GRID_BITS: i32 = 12;
+
+/// The grid of [`COLLAPSE_GRID_BITS`] for a mesh of diagonal `diag` (0
+/// for an empty or degenerate one).
+pub(crate) fn collapse_grid(diag: f64) -> f64 {
+    group_grid(diag) * 2f64.powi(GROUP_GRID_BITS - COLLAPSE_GRID_BITS)
+}
+
 /// Positions as meshoptimizer reads them: f32, relative to the bounding
 /// box's centre (so that models far from the origin lose no precision),
-/// each coordinate its [`coordinate_groups`] value. The simplification
+/// each coordinate its [`coordinate_groups`] value snapped to
+/// [`COLLAPSE_GRID_BITS`]' grid. The simplification
 /// breaks ties between equal collapse errors by vertex order; rounding
 /// noise in the positions would break them instead, differently in each
 /// copy of a symmetric model. Only its choices of collapses read these:
 /// the working mesh keeps the exact vertices.
 pub(crate) fn f32_positions(vertices: &[[f64; 3]]) -> Vec<[f32; 3]> {
-    grouped_f32_positions(vertices, true)
-}
-
-/// [`f32_positions`], or (`grouped` false) the plain positions: the vertex
-/// clustering of a model of millions of vertices reads those (grouping
-/// would cost three sorts and a hash of every vertex, and its cells round
-/// anyway).
-pub(crate) fn grouped_f32_positions(vertices: &[[f64; 3]], grouped: bool) -> Vec<[f32; 3]> {
     let (lo, hi) = bounding_box(vertices).unwrap_or(([0.0; 3], [0.0; 3]));
-    if !grouped {
-        let c = [0, 1, 2].map(|k| 0.5 * (lo[k] + hi[k]));
-        return vertices
-            .iter()
-            .map(|p| [0, 1, 2].map(|k| (p[k] - c[k]) as f32))
-            .collect();
-    }
     let diag = diagonal(vertices);
     let grid = group_grid(diag);
     let c = [0, 1, 2].map(|k| {
@@ -140,8 +188,15 @@ pub(crate) fn grouped_f32_positions(vertices: &[[f64; 3]], grouped: bool) -> Vec
     });
     let snapped = [0, 1, 2].map(|k| {
         let (rank, values) = coordinate_groups(vertices, k, diag);
+        let step = collapse_grid(diag);
         rank.into_iter()
-            .map(|g| values[g as usize])
+            .map(|g| {
+                if step > 0.0 {
+                    (values[g as usize] / step).round() * step
+                } else {
+                    values[g as usize]
+                }
+            })
             .collect::<Vec<f64>>()
     });
     let mut out: Vec<[f32; 3]> = (0..vertices.len())
@@ -170,23 +225,6 @@ pub(crate) fn grouped_f32_positions(vertices: &[[f64; 3]], grouped: bool) -> Vec
         }
     }
     out
-}
-
-/// The triangles of a meshoptimizer index list, without degenerate ones or
-/// repeats of the same three vertices (a folded pair, which the Laplacian
-/// would count twice).
-pub(crate) fn distinct_faces(indices: &[u32]) -> Vec<[u32; 3]> {
-    let mut seen = std::collections::HashSet::with_capacity(indices.len() / 3);
-    indices
-        .chunks_exact(3)
-        .map(|t| [t[0], t[1], t[2]])
-        .filter(|t| t[0] != t[1] && t[1] != t[2] && t[2] != t[0])
-        .filter(|f| {
-            let mut k = *f;
-            k.sort_unstable();
-            seen.insert(k)
-        })
-        .collect()
 }
 
 /// Quadric-error edge collapse to at most `max_vertices` (vertex

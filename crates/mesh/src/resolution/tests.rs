@@ -2,7 +2,6 @@
 use std::collections::HashMap;
 
 use super::gaps::compact;
-use super::groups::group_grid;
 
 use super::simplify::f32_positions;
 use super::*;
@@ -80,7 +79,8 @@ fn a_dense_sphere_is_simplified_into_the_band() {
         ..Default::default()
     };
     let (w, r) = working_mesh(&s, &opts);
-    assert_eq!(r.action, "simplified");
+    // above CLUSTER_ABOVE × the band: clustered, then collapsed
+    assert_eq!(r.action, "simplified_clustered");
     assert!(
         w.vertices.len() <= 3000 && w.vertices.len() > 2000,
         "{}",
@@ -93,7 +93,7 @@ fn a_dense_sphere_is_simplified_into_the_band() {
     assert_eq!((h.vertices, h.faces), (w.vertices.clone(), w.faces.clone()));
     assert_eq!(rh.components_before, r.components_before);
     let (w, how) = simplify(&s, 3000);
-    assert_eq!(how, Simplified::Collapsed);
+    assert_eq!(how, Simplified::ClusteredThenCollapsed);
     let a = w.total_area();
     assert!((a - 4.0 * std::f64::consts::PI).abs() < 0.05, "area {a}");
     assert!(w
@@ -256,9 +256,9 @@ fn grouped_positions_keep_ties_tied_and_distinct_vertices_distinct() {
     let distinct: std::collections::HashSet<[u32; 3]> =
         p.iter().map(|q| q.map(f32::to_bits)).collect();
     assert_eq!(distinct.len(), v.len());
-    // and each moves by at most a grid step (positions are relative to
-    // the bounding box's centre)
-    let grid = group_grid(diagonal(&v));
+    // and each moves by at most a step of the collapse's grid (positions
+    // are relative to the bounding box's centre)
+    let grid = super::simplify::collapse_grid(diagonal(&v));
     let (lo, hi) = bounding_box(&v).unwrap();
     for (q, w) in p.iter().zip(&v) {
         for k in 0..3 {
@@ -400,5 +400,132 @@ fn a_seam_finer_than_the_gap_tolerance_is_welded_vertex_to_vertex() {
     assert_eq!(
         crate::topology::connected_components(w.vertices.len(), &w.faces).1,
         1
+    );
+}
+
+/// Working vertices of `b` that lie where one of `a`'s does (within 1e-6 of
+/// the diagonal).
+fn common_vertices(a: &Mesh, b: &Mesh) -> usize {
+    let diag = diagonal(&a.vertices);
+    let cell = 1e-4 * diag;
+    let key = |p: &[f64; 3]| p.map(|x| (x / cell).floor() as i64);
+    let mut grid: HashMap<[i64; 3], Vec<[f64; 3]>> = HashMap::new();
+    for p in &a.vertices {
+        grid.entry(key(p)).or_default().push(*p);
+    }
+    b.vertices
+        .iter()
+        .filter(|p| {
+            let k = key(p);
+            (0..27).any(|i| {
+                let c = [k[0] + i % 3 - 1, k[1] + (i / 3) % 3 - 1, k[2] + i / 9 - 1];
+                grid.get(&c)
+                    .is_some_and(|near| near.iter().any(|q| dist2(**p, *q).sqrt() < 1e-6 * diag))
+            })
+        })
+        .count()
+}
+
+/// A lumpy ellipsoid of 40,962 vertices far from the origin: every vertex
+/// pushed along its radius by a hash of its index, so that no two collapse
+/// errors are equal by symmetry and all are near-equal.
+fn lumpy_model() -> Mesh {
+    let mut m = shapes::ellipsoid(1.0, 0.7, 0.45, 6);
+    for (i, p) in m.vertices.iter_mut().enumerate() {
+        let h = (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 40;
+        let s = 1.0 + 0.01 * (h as f64 / (1u64 << 24) as f64 - 0.5);
+        *p = [0, 1, 2].map(|k| 40.0 * p[k] * s + [123.4, -56.7, 89.1][k]);
+    }
+    m
+}
+
+#[test]
+fn a_float32_copy_of_a_fine_model_gets_the_same_working_mesh() {
+    // A binary file with float32 coordinates moves each coordinate by up
+    // to 6e-8 of itself. Above CLUSTER_ABOVE × the band the grid clustering
+    // decides locally and gives the collapse the same mesh; a collapse of
+    // the whole model (before: 85% of a TOSCA model's working vertices
+    // kept) would follow the rounding.
+    let model = lumpy_model();
+    let opts = ResolutionOptions::default();
+    assert!(model.vertices.len() > CLUSTER_ABOVE * opts.max_vertices);
+    let mut copy = model.clone();
+    for p in &mut copy.vertices {
+        *p = p.map(|x| x as f32 as f64);
+    }
+    assert_ne!(copy.vertices, model.vertices, "the rounding moved nothing");
+    let (a, ra) = working_mesh(&model, &opts);
+    let (b, rb) = working_mesh(&copy, &opts);
+    assert_eq!(ra.action, "simplified_clustered");
+    assert_eq!(rb.action, ra.action);
+    assert_eq!(b.vertices.len(), a.vertices.len());
+    assert_eq!(common_vertices(&a, &b), a.vertices.len());
+}
+
+#[test]
+fn two_sheets_through_one_cell_stay_two_clusters() {
+    // two parallel plates 1e-3 apart, cells of 0.05: every cell holds
+    // vertices of both, joined only within each plate
+    let mut m = shapes::rectangle(1.0, 1.0, 40, 40);
+    let top = shapes::rectangle(1.0, 1.0, 40, 40);
+    let offset = m.vertices.len() as u32;
+    m.vertices
+        .extend(top.vertices.iter().map(|p| [p[0], p[1], p[2] + 1e-3]));
+    m.faces
+        .extend(top.faces.iter().map(|f| f.map(|v| v + offset)));
+    let (of, count) = super::cells::cell_clusters(&m, 0.05);
+    let (lower, upper) = of.split_at(offset as usize);
+    let lower: std::collections::HashSet<u32> = lower.iter().copied().collect();
+    assert!(
+        upper.iter().all(|c| !lower.contains(c)),
+        "a cluster joined the plates"
+    );
+    assert_eq!(count, 2 * lower.len());
+}
+
+#[test]
+fn the_grid_clustering_keeps_a_boxs_corners_and_edges() {
+    // a box of 2 × 1 × 0.5 at 60 cells per unit (about 25,000 vertices,
+    // above CLUSTER_ABOVE × the band), clustered then collapsed: its 8
+    // corners are working vertices and its faces stay in their planes (the
+    // area to 1e-6)
+    let mut m = Mesh {
+        vertices: Vec::new(),
+        faces: Vec::new(),
+    };
+    shapes::grid_box([2.0, 1.0, 0.5], [0.3, -0.2, 0.1], 60, &mut m);
+    // one closed surface: the six sheets' shared vertices welded
+    let mut index: HashMap<[u64; 3], u32> = HashMap::new();
+    let mut vertices = Vec::new();
+    let map: Vec<u32> = m
+        .vertices
+        .iter()
+        .map(|p| {
+            *index.entry(p.map(f64::to_bits)).or_insert_with(|| {
+                vertices.push(*p);
+                vertices.len() as u32 - 1
+            })
+        })
+        .collect();
+    let faces = m.faces.iter().map(|f| f.map(|v| map[v as usize])).collect();
+    let m = Mesh { vertices, faces };
+    assert!(closed_manifold(&m));
+    let opts = ResolutionOptions::default();
+    assert!(m.vertices.len() > CLUSTER_ABOVE * opts.max_vertices);
+    let (w, r) = working_mesh(&m, &opts);
+    assert_eq!(r.action, "simplified_clustered");
+    let (lo, hi) = bounding_box(&m.vertices).unwrap();
+    for i in 0..8 {
+        let corner = [0, 1, 2].map(|k| if i >> k & 1 == 0 { lo[k] } else { hi[k] });
+        assert!(
+            w.vertices.iter().any(|p| dist2(*p, corner) < 1e-18),
+            "corner {corner:?} lost"
+        );
+    }
+    let area = w.total_area();
+    let exact = 2.0 * (2.0 * 1.0 + 2.0 * 0.5 + 1.0 * 0.5);
+    assert!(
+        (area - exact).abs() < 1e-6 * exact,
+        "area {area} of {exact}"
     );
 }
