@@ -24,7 +24,8 @@ use heatseek_ingest::{reencode, Library, Method};
 use heatseek_mesh::{MeshStats, RepairReport};
 use heatseek_spectral::rng::SplitMix64;
 use heatseek_store::{
-    BenchShape, Encoding, PgStore, ShapeRecord, SledStore, SpectrumInfo, Store, VocabularyRecord,
+    BenchShape, Encoding, ExtrinsicDescriptor, PgStore, ShapeRecord, SledStore, SpectrumInfo,
+    Store, VocabularyRecord,
 };
 use rayon::prelude::*;
 use serde_json::json;
@@ -470,6 +471,13 @@ fn synthesize(
             (0..dna).map(move |i| (i + 1) as f32 * stretch)
         })
         .collect();
+    // Extrinsic descriptors (Fourier magnitudes of depth views): a centre
+    // per cluster, decaying with the coefficient, each member varying
+    // around it.
+    let ext = heatseek_ingest::EXTRINSIC_VALUES;
+    let ext_centres: Vec<f32> = (0..clusters * ext)
+        .map(|i| unit(&mut rng) as f32 / (1 + i % 45) as f32)
+        .collect();
     let mut batch = Vec::with_capacity(1000);
     for id in 1..=n as u64 {
         let c = (id as usize - 1) % clusters;
@@ -525,7 +533,14 @@ fn synthesize(
         } else {
             tiny.clone()
         };
-        batch.push((record, summary, Some((v, encoding))));
+        let extrinsic = ExtrinsicDescriptor {
+            kind: heatseek_ingest::EXTRINSIC_KIND.to_string(),
+            values: ext_centres[c * ext..(c + 1) * ext]
+                .iter()
+                .map(|&x| x * (0.25 * rng.uniform_pm1() as f32).exp())
+                .collect(),
+        };
+        batch.push((record, summary, Some((v, encoding)), Some(extrinsic)));
         if batch.len() == 1000 {
             import(&batch)?;
             batch.clear();

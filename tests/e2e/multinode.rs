@@ -297,6 +297,8 @@ fn query_nodes_rank_alike_above_the_old_threshold_and_after_deletes_below_it() {
         let health = get(&h.url("/health")).json();
         assert_eq!(health["ranking"]["scaled"], true, "{health}");
         assert_eq!(health["shapes"], n);
+        // (the synthetic shapes carry their extrinsic descriptors)
+        assert_eq!(health["extrinsic"]["described"], n, "{health}");
     }
     // Deleted through q1; q2 follows the feed.
     for id in 1..=201u64 {

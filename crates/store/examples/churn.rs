@@ -147,9 +147,9 @@ fn main() {
             .map(|k| {
                 let id = first + k;
                 if v == 1 {
-                    (record(id), summary(id), Some((v, encoding(id, 48))))
+                    (record(id), summary(id), Some((v, encoding(id, 48))), None)
                 } else {
-                    (record(id), summary(id), None)
+                    (record(id), summary(id), None, None)
                 }
             })
             .collect();

@@ -727,6 +727,7 @@ pub type BenchShape = (
     ShapeRecord,
     ShapeSummary,
     Option<(VocabularyVersion, Encoding)>,
+    Option<ExtrinsicDescriptor>,
 );
 
 impl SledStore {
@@ -735,21 +736,26 @@ impl SledStore {
     /// quickly. Not for ingestion, which must go through the task queue.
     #[doc(hidden)]
     pub fn bench_import(&self, shapes: &[BenchShape]) -> Result<()> {
-        let (mut a, mut b, mut c) = (
+        let (mut a, mut b, mut c, mut d) = (
+            sled::Batch::default(),
             sled::Batch::default(),
             sled::Batch::default(),
             sled::Batch::default(),
         );
-        for (r, s, e) in shapes {
+        for (r, s, e, x) in shapes {
             a.insert(&id_key(r.id), encode(SHAPE_LAYOUT, r)?);
             b.insert(&id_key(r.id), encode(SUMMARY_LAYOUT, s)?);
             if let Some((v, e)) = e {
                 c.insert(&encoding_key(*v, r.id), encode(ENCODING_LAYOUT, e)?);
             }
+            if let Some(x) = x {
+                d.insert(&id_key(r.id), encode(EXTRINSIC_LAYOUT, x)?);
+            }
         }
         self.shapes.apply_batch(a)?;
         self.summaries.apply_batch(b)?;
         self.encodings.apply_batch(c)?;
+        self.extrinsic.apply_batch(d)?;
         Ok(())
     }
 }

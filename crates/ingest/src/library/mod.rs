@@ -248,6 +248,7 @@ impl Library {
             shapes: s.shapes.len(),
             vocabulary: s.vocabulary.as_ref().map(|v| v.version),
             index_bytes: s.dna.memory_bytes()
+                + s.extrinsic.memory_bytes()
                 + s.bof.as_ref().map_or(0, Index::memory_bytes)
                 + s.ssbof.as_ref().map_or(0, Index::memory_bytes),
             load_ms: self.load_ms,

@@ -161,11 +161,24 @@ impl Library {
 
 /// Starts the thread that computes a served library's planned radii (see
 /// the module) and ends when none is pending or the library is dropped.
+///
+/// The build runs on a thread pool of its own whose threads the operating
+/// system schedules after the searches' (nice 10 on Linux). On the shared
+/// pool a search's scan queued behind the build's jobs: at 1M shapes, where
+/// the exact build takes hours, `/similar` took about 1 s instead of 0.14 s
+/// while it ran. An idle server still builds on every core.
 pub fn spawn_radii_builder(library: &Arc<Library>) -> std::io::Result<std::thread::JoinHandle<()>> {
     let weak = Arc::downgrade(library);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(rayon::current_num_threads())
+        .thread_name(|i| format!("radii-{i}"))
+        .start_handler(|_| yield_to_searches())
+        .build()
+        .map_err(std::io::Error::other)?;
     std::thread::Builder::new()
         .name("radii".into())
         .spawn(move || {
+            yield_to_searches();
             let started = Instant::now();
             let mut last_log = Instant::now();
             loop {
@@ -184,7 +197,7 @@ pub fn spawn_radii_builder(library: &Arc<Library>) -> std::io::Result<std::threa
                     }
                     return;
                 }
-                library.build_radii_step();
+                pool.install(|| library.build_radii_step());
                 if last_log.elapsed() > Duration::from_secs(10) {
                     last_log = Instant::now();
                     tracing::info!(
@@ -195,4 +208,21 @@ pub fn spawn_radii_builder(library: &Arc<Library>) -> std::io::Result<std::threa
                 }
             }
         })
+}
+
+/// Lowers the calling thread's scheduling priority (Linux: the nice value is
+/// a thread's own), so that the radii build takes the cores searches leave.
+fn yield_to_searches() {
+    #[cfg(target_os = "linux")]
+    {
+        // SAFETY: gettid and setpriority take and return plain integers and
+        // touch no memory of this process.
+        let failed = unsafe {
+            let tid = libc::gettid();
+            libc::setpriority(libc::PRIO_PROCESS, tid as libc::id_t, 10) != 0
+        };
+        if failed {
+            tracing::debug!("the radii build's threads keep their priority (setpriority failed)");
+        }
+    }
 }

@@ -213,35 +213,43 @@ pub(super) fn load(
         snap.bof = Some(bof);
         snap.ssbof = Some(ssbof);
     }
-    let mut records = Vec::new();
     let mut digests: HashMap<[u64; 3], Vec<ShapeId>> = HashMap::new();
-    store.scan_shapes(&mut |r: ShapeRecord| {
-        if let Some(d) = &r.digest {
-            digests.entry(d.key()).or_default().push(r.id);
+    // Each record goes into the snapshot as it is read (see the encodings
+    // below for why nothing is collected first).
+    // An index's own error (a stored vector of another length) stops the
+    // scan and is returned as it is, not as a store error.
+    let mut failed: Option<LibraryError> = None;
+    let keep = |failed: &mut Option<LibraryError>, r: Result<(), LibraryError>| {
+        r.map_err(|e| {
+            *failed = Some(e);
+            heatseek_store::StoreError::Corrupt("stopped by an index error".into())
+        })
+    };
+    let scanned = store.scan_shapes(&mut |r: ShapeRecord| {
+        let digest = r.digest.map(|d| d.key());
+        if let Some(d) = digest {
+            digests.entry(d).or_default().push(r.id);
         }
-        records.push((
-            r.id,
-            r.name,
-            r.collection,
-            r.shape_dna,
-            r.digest.map(|d| d.key()),
-        ));
-        Ok(())
-    })?;
-    for (id, name, collection, dna, digest) in records {
-        let tag = snap.tag_for(collection.as_deref());
+        let tag = snap.tag_for(r.collection.as_deref());
         if indexes {
-            snap.dna.insert_tagged(id, tag, &dna)?;
+            keep(
+                &mut failed,
+                snap.dna
+                    .insert_tagged(r.id, tag, &r.shape_dna)
+                    .map_err(LibraryError::from),
+            )?;
         }
         snap.shapes.insert(
-            id,
+            r.id,
             Entry {
-                name: name.into(),
+                name: r.name.into(),
                 tag,
                 digest,
             },
         );
-    }
+        Ok(())
+    });
+    stopped(scanned, &mut failed)?;
     if indexes {
         store.scan_extrinsic(&mut |id, d| {
             if let Some(tag) = snap.shapes.get(&id).map(|s| s.tag) {
@@ -251,18 +259,21 @@ pub(super) fn load(
         })?;
     }
     if let (Some(v), true) = (&vocabulary, indexes) {
-        let mut encoded = Vec::with_capacity(count);
-        store.scan_encodings(v.version, &mut |id, e| {
-            encoded.push((id, e));
-            Ok(())
-        })?;
-        let mut seen = HashSet::with_capacity(encoded.len());
-        for (id, e) in encoded {
+        // Each encoding goes into the indexes as it is read: collecting them
+        // first held a second copy of every bag (4.9 KB a shape) at the peak
+        // of a start, and the allocator kept most of it after.
+        let mut seen = HashSet::with_capacity(count);
+        let scanned = store.scan_encodings(v.version, &mut |id, e| {
             if let Some(tag) = snap.shapes.get(&id).map(|s| s.tag) {
-                snap.insert_encoding(id, tag, &e, ranking.bag_normalization)?;
+                keep(
+                    &mut failed,
+                    snap.insert_encoding(id, tag, &e, ranking.bag_normalization),
+                )?;
                 seen.insert(id);
             }
-        }
+            Ok(())
+        });
+        stopped(scanned, &mut failed)?;
         let missing: Vec<ShapeId> = snap
             .shapes
             .keys()
@@ -293,6 +304,18 @@ pub(super) fn load(
         digests,
         cursor,
     })
+}
+
+/// The outcome of a scan whose callback may have kept an error of its own
+/// in `failed` (returned first: the store's error is only its echo).
+fn stopped(
+    scanned: Result<(), heatseek_store::StoreError>,
+    failed: &mut Option<LibraryError>,
+) -> Result<(), LibraryError> {
+    match (failed.take(), scanned) {
+        (Some(e), _) => Err(e),
+        (None, r) => Ok(r?),
+    }
 }
 
 /// Re-inserts the encodings whose index tag (collection) differs from the

@@ -11,4 +11,5 @@ mod bounded;
 mod everyday;
 mod extrinsic;
 mod library;
+mod open;
 mod resolution;

@@ -292,13 +292,17 @@ impl PgStore {
     #[doc(hidden)]
     pub fn bench_import(&self, shapes: &[crate::sled_store::BenchShape]) -> Result<()> {
         let mut rows = Vec::with_capacity(shapes.len());
-        for (r, s, e) in shapes {
+        for (r, s, e, x) in shapes {
             rows.push((
                 id(r.id),
                 encode(SHAPE_LAYOUT, r)?,
                 encode(SUMMARY_LAYOUT, s)?,
                 match e {
                     Some((v, e)) => Some((*v as i32, encode(ENCODING_LAYOUT, e)?)),
+                    None => None,
+                },
+                match x {
+                    Some(x) => Some(encode(EXTRINSIC_LAYOUT, x)?),
                     None => None,
                 },
             ));
@@ -309,11 +313,15 @@ impl PgStore {
             let summary = tx.prepare("INSERT INTO summaries (id, summary) VALUES ($1, $2)")?;
             let encoding =
                 tx.prepare("INSERT INTO encodings (version, id, encoding) VALUES ($1, $2, $3)")?;
-            for (i, r, s, e) in &rows {
+            let extrinsic = tx.prepare("INSERT INTO extrinsic (id, descriptor) VALUES ($1, $2)")?;
+            for (i, r, s, e, x) in &rows {
                 tx.execute(&shape, &[i, r])?;
                 tx.execute(&summary, &[i, s])?;
                 if let Some((v, e)) = e {
                     tx.execute(&encoding, &[v, i, e])?;
+                }
+                if let Some(x) = x {
+                    tx.execute(&extrinsic, &[i, x])?;
                 }
             }
             tx.execute(

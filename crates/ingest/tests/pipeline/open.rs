@@ -1,0 +1,84 @@
+//! Opening a library streams the stored records, encodings and extrinsic
+//! descriptors into its indexes; an index's own error stops the open and
+//! comes back as that error, not as a store failure.
+
+use std::sync::Arc;
+
+use crate::common::{self, run, upload};
+
+use heatseek_descriptor::VocabularyParams;
+use heatseek_ingest::{Library, LibraryError, Method, PipelineParams};
+use heatseek_mesh::shapes::{ellipsoid, torus};
+use heatseek_mesh::write;
+use heatseek_store::{SledStore, Store, StoreOptions};
+
+fn params() -> PipelineParams {
+    PipelineParams {
+        eigenpairs: 120,
+        threads: 1,
+        ..PipelineParams::default()
+    }
+}
+
+#[test]
+fn a_reopened_library_answers_alike_and_a_stored_vector_of_another_length_is_an_index_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("db");
+    let meshes = [
+        ("torus", torus(1.0, 0.35, 40, 16)),
+        ("ellipsoid", ellipsoid(1.0, 0.7, 0.35, 3)),
+        ("flat-torus", torus(1.0, 0.15, 40, 16)),
+    ];
+    let answers = |library: &Library, id: u64| -> Vec<Vec<(u64, f32)>> {
+        [
+            Method::Ssbof,
+            Method::Bof,
+            Method::Shapedna,
+            Method::Extrinsic,
+        ]
+        .into_iter()
+        .map(|m| {
+            library
+                .similar(id, m, 5, None)
+                .unwrap()
+                .matches
+                .iter()
+                .map(|h| (h.id, h.distance))
+                .collect()
+        })
+        .collect()
+    };
+    let (id, before) = {
+        let (library, worker) = common::open(&path, params(), VocabularyParams::default());
+        let uploads = meshes
+            .iter()
+            .map(|(name, m)| upload(name, write::obj(m), &format!("{name}.obj"), None))
+            .collect();
+        let id = run(&library, &worker, uploads)[0].shape().unwrap();
+        common::retrain(&library, &worker);
+        let before = answers(&library, id);
+        assert!(before.iter().all(|a| a.len() == 2), "{before:?}");
+        worker.shutdown();
+        (id, before)
+    };
+    {
+        let (library, worker) = common::open(&path, params(), VocabularyParams::default());
+        assert_eq!(answers(&library, id), before);
+        worker.shutdown();
+    }
+    // The stored Shape DNA has `params().shape_dna` values; a library that
+    // expects more cannot index it.
+    let store: Arc<dyn Store> =
+        Arc::new(SledStore::open(&path, StoreOptions::default()).expect("store"));
+    let longer = PipelineParams {
+        shape_dna: params().shape_dna + 5,
+        ..params()
+    };
+    match Library::open(store, longer, VocabularyParams::default()) {
+        Err(LibraryError::Index(e)) => {
+            assert!(e.to_string().contains("entries"), "{e}")
+        }
+        Err(e) => panic!("expected the index's error, got {e:?}"),
+        Ok(_) => panic!("a Shape DNA of another length was indexed"),
+    }
+}
