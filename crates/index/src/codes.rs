@@ -146,7 +146,18 @@ fn choose_step(metric: Metric, dim: usize, data: &[f32], n: usize, lo: &[f64]) -
         return 1.0;
     }
     let stride = n.div_ceil(SAMPLE_ROWS);
-    let sample: Vec<&[f32]> = data.chunks_exact(dim).step_by(stride).collect();
+    // The sampled rows copied together first: the loop below reads them a
+    // dimension at a time, which in rows kept in a mapped file
+    // ([`crate::Index::keep_rows_in`]) under little page cache would read
+    // each sampled page again for every dimension (at 1M rows of 1,176
+    // entries in 6 GB: half a terabyte of reads).
+    let copied: Vec<f32> = data
+        .chunks_exact(dim)
+        .step_by(stride)
+        .flatten()
+        .copied()
+        .collect();
+    let sample: Vec<&[f32]> = copied.chunks_exact(dim).collect();
     // Per-dimension sorted sampled values minus the offset.
     let mut col = vec![0f64; sample.len()];
     let quantiles = [1.0, 0.9999, 0.999, 0.995, 0.99, 0.98, 0.95, 0.9];

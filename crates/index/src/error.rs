@@ -11,6 +11,18 @@ pub enum IndexError {
     DimensionMismatch { expected: usize, got: usize },
     #[error("vector entry {position} is not a finite number")]
     NonFinite { position: usize },
+    /// The file the rows are kept in ([`crate::Index::keep_rows_in`]) could
+    /// not grow or be mapped (a full disk): the index is unchanged.
+    #[error("the index's rows file: {message}")]
+    RowsFile { message: String },
+}
+
+impl From<std::io::Error> for IndexError {
+    fn from(e: std::io::Error) -> IndexError {
+        IndexError::RowsFile {
+            message: e.to_string(),
+        }
+    }
 }
 
 impl IndexError {
@@ -21,6 +33,7 @@ impl IndexError {
             IndexError::DimensionTooLarge { .. } => "index.dimension_too_large",
             IndexError::DimensionMismatch { .. } => "index.dimension_mismatch",
             IndexError::NonFinite { .. } => "index.non_finite",
+            IndexError::RowsFile { .. } => "index.rows_file",
         }
     }
 }

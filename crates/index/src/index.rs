@@ -8,6 +8,7 @@ use rayon::prelude::*;
 use crate::codes::Codes;
 use crate::kernel;
 use crate::neighbourhood::{self, Near, Neighbourhoods};
+use crate::rows::Rows;
 use crate::topk::{Scored, TopK};
 use crate::{IndexError, Metric};
 
@@ -130,8 +131,8 @@ pub struct Index {
     ids: Vec<u64>,
     /// tags  #N, row order.
     tags: Vec<u32>,
-    /// data  #N by D row-major.
-    data: Vec<f32>,
+    /// data  #N by D row-major (in memory or in a mapped file).
+    data: Rows,
     /// id → row.
     rows: HashMap<u64, usize>,
     codes: Option<Codes>,
@@ -170,7 +171,7 @@ impl Index {
             dim,
             ids: Vec::with_capacity(capacity),
             tags: Vec::with_capacity(capacity),
-            data: Vec::with_capacity(capacity.saturating_mul(dim)),
+            data: Rows::with_capacity(capacity.saturating_mul(dim)),
             rows: HashMap::with_capacity(capacity),
             codes: None,
             neighbourhoods: None,
@@ -214,9 +215,10 @@ impl Index {
 
     /// Bytes held by the index's buffers (rows, ids, tags, codes, and an
     /// estimate of the id map: 16 B per entry plus control bytes, at its
-    /// capacity).
+    /// capacity). Rows kept in a file ([`Index::keep_rows_in`]) are not
+    /// counted: see [`Index::rows_file_bytes`].
     pub fn memory_bytes(&self) -> usize {
-        self.data.capacity() * 4
+        self.data.heap_bytes()
             + self.ids.capacity() * 8
             + self.tags.capacity() * 4
             + self.rows.capacity() * 17
@@ -238,6 +240,9 @@ impl Index {
     /// current quantizer (exact for any value; see [`Index::build_codes`]).
     pub fn insert_tagged(&mut self, id: u64, tag: u32, vector: &[f32]) -> Result<(), IndexError> {
         self.check(vector)?;
+        // Room for one more row first: the one step that can fail (a rows
+        // file that cannot grow), before anything changes.
+        self.data.reserve(vector.len())?;
         self.generation += 1;
         let d = self.dim;
         if self.neighbourhoods.is_some() {
@@ -261,10 +266,10 @@ impl Index {
                 c.set(self.metric, r, vector);
             }
         } else {
+            self.data.extend_from_slice(vector)?;
             self.rows.insert(id, self.ids.len());
             self.ids.push(id);
             self.tags.push(tag);
-            self.data.extend_from_slice(vector);
             if let Some(c) = &mut self.codes {
                 c.push(self.metric, vector);
             }
@@ -359,6 +364,27 @@ impl Index {
                 .for_each(work);
         }
         out
+    }
+
+    /// Keeps the rows in `file` from now on (its contents replaced by them,
+    /// then grown as rows come), mapped into memory instead of held: with
+    /// [`Index::build_codes`] a search reads the f32 rows only of the rows
+    /// it re-ranks, so the operating system may keep the rest on disk. Give
+    /// a file no one else writes (an unlinked temporary file). Searches,
+    /// updates and results are the same as in memory.
+    pub fn keep_rows_in(&mut self, file: std::fs::File) -> Result<(), IndexError> {
+        self.data = self.data.mapped(file, self.data.capacity())?;
+        Ok(())
+    }
+
+    /// Whether the rows are kept in a file ([`Index::keep_rows_in`]).
+    pub fn rows_in_file(&self) -> bool {
+        self.data.is_mapped()
+    }
+
+    /// Bytes of the rows file (0 when the rows are in memory).
+    pub fn rows_file_bytes(&self) -> usize {
+        self.data.mapped_bytes()
     }
 
     /// (Re)build the 8-bit codes, fitting the quantizer to the vectors now

@@ -25,7 +25,12 @@
 //!   and removals, for the contextual dissimilarity measure the library
 //!   ranks by.
 //!
-//! The index depends on no other heatseek crate and does no I/O.
+//! * Optional rows in a file ([`Index::keep_rows_in`]): the f32 rows mapped
+//!   from a file the caller gives, so that with codes the process holds
+//!   about a quarter of the bytes and the operating system the rest.
+//!
+//! The index depends on no other heatseek crate and does no I/O beyond the
+//! rows file it may be given.
 
 mod codes;
 mod error;
@@ -33,6 +38,7 @@ mod index;
 mod kernel;
 mod metric;
 mod neighbourhood;
+mod rows;
 mod topk;
 
 pub use error::IndexError;

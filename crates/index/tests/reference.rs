@@ -667,3 +667,76 @@ fn neighbourhood_scales_built_in_tiles_match_those_kept_one_insert_at_a_time() {
         );
     }
 }
+
+#[test]
+fn rows_kept_in_a_file_answer_as_rows_in_memory() {
+    // Two indexes driven alike, one with its rows in a (growing) mapped
+    // file from the start, with codes, neighbourhood scales, tags,
+    // replacements and removals: every search and scale is bitwise the same.
+    let mut rng = Rng(4242);
+    let d = 40;
+    let mut memory = Index::new(Metric::L1, d).unwrap();
+    let mut file = Index::new(Metric::L1, d).unwrap();
+    file.keep_rows_in(tempfile::tempfile().unwrap()).unwrap();
+    assert!(file.rows_in_file() && !memory.rows_in_file());
+    for id in 0..600u64 {
+        let v = rng.vector(d);
+        let tag = (id % 3) as u32;
+        memory.insert_tagged(id, tag, &v).unwrap();
+        file.insert_tagged(id, tag, &v).unwrap();
+    }
+    // The file grew past its first 1,024 values by doubling; its rows are
+    // not counted as the process's memory.
+    assert!(
+        file.rows_file_bytes() >= 600 * d * 4,
+        "{}",
+        file.rows_file_bytes()
+    );
+    assert!(file.memory_bytes() + 600 * d * 4 <= memory.memory_bytes());
+    for index in [&mut memory, &mut file] {
+        index.build_codes();
+        index.keep_neighbourhoods(5);
+    }
+    let same = |memory: &Index, file: &Index, rng: &mut Rng| {
+        for _ in 0..10 {
+            let q = rng.vector(d);
+            for filter in [Filter::All, Filter::Tag(1)] {
+                for params in all_params() {
+                    assert_eq!(
+                        memory.search_with(&q, 12, filter, &params).unwrap(),
+                        file.search_with(&q, 12, filter, &params).unwrap()
+                    );
+                }
+            }
+        }
+        for &id in memory.ids() {
+            assert_eq!(memory.neighbourhood_scale(id), file.neighbourhood_scale(id));
+            assert_eq!(memory.get(id), file.get(id));
+        }
+    };
+    same(&memory, &file, &mut rng);
+    for step in 0..300u64 {
+        let v = rng.vector(d);
+        match rng.below(3) {
+            0 => {
+                let id = rng.below(600) as u64;
+                assert_eq!(memory.remove(id), file.remove(id));
+            }
+            1 => {
+                let id = rng.below(600) as u64;
+                memory.insert(id, &v).unwrap();
+                file.insert(id, &v).unwrap();
+            }
+            _ => {
+                memory.insert(10_000 + step, &v).unwrap();
+                file.insert(10_000 + step, &v).unwrap();
+            }
+        }
+    }
+    assert_eq!(memory.len(), file.len());
+    same(&memory, &file, &mut rng);
+    // A clone is an index of its own, in memory.
+    let copy = file.clone();
+    assert!(!copy.rows_in_file());
+    same(&file, &copy, &mut rng);
+}

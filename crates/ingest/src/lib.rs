@@ -25,6 +25,7 @@ pub use admission::{
     admit, admitted_key, estimate_job_bytes, job_estimate, job_estimate_of, spectral_bytes,
     AdmittedModels, MemoryBudget, Reservation,
 };
+pub use heatseek_index::IndexError;
 pub use library::{
     spawn_describer, spawn_radii_builder, Committed, DescribeProgress, FeedStatus, Library,
     LibraryError, LibraryStats, Match, Method, QueryVectors, RankingInfo, SearchResult,

@@ -122,6 +122,10 @@ impl From<LibraryError> for ApiError {
             LibraryError::ShapeNotFound(_) => ApiError::not_found("shape_not_found", e.to_string()),
             LibraryError::Store(s) => s.into(),
             LibraryError::Pipeline(p) => p.into(),
+            // (the server's own disk, not the request)
+            LibraryError::Index(i @ heatseek_ingest::IndexError::RowsFile { .. }) => {
+                ApiError::internal(i.to_string())
+            }
             LibraryError::Index(i) => ApiError::bad_request(i.code(), i.to_string()),
             LibraryError::Training(m) => ApiError::new(StatusCode::CONFLICT, "training_failed", m),
             // Only Library::open returns it, before the server listens.

@@ -354,7 +354,8 @@ impl Library {
             return Ok(());
         }
         let started = Instant::now();
-        let (mut bof, mut ssbof) = encoding_indexes(record.vocabulary.words(), self.len())?;
+        let (mut bof, mut ssbof) =
+            encoding_indexes(record.vocabulary.words(), self.len(), &self.ranking)?;
         self.store.scan_encodings(version, &mut |id, e| {
             bof.insert(id, &self.ranked(&e.bof))
                 .and_then(|_| ssbof.insert(id, &self.ranked(&e.ssbof)))

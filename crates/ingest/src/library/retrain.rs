@@ -126,7 +126,7 @@ impl Library {
         } else {
             0
         };
-        let (mut bof, mut ssbof) = encoding_indexes(words, capacity)?;
+        let (mut bof, mut ssbof) = encoding_indexes(words, capacity, &self.ranking)?;
         // Without indexes (an ingest-only library) only the ids are kept.
         let mut encoded_ids: HashSet<ShapeId> = HashSet::new();
         // Chunks of summaries are re-encoded in parallel (rayon) while the

@@ -113,14 +113,29 @@ pub(super) fn extrinsic_index(capacity: usize) -> Result<Index, LibraryError> {
     )?)
 }
 
+/// Empty BoF and SS-BoF indexes for a vocabulary of `words`, with room for
+/// `capacity` shapes; the SS-BoF rows in a file under `[ranking]
+/// ssbof_rows_dir` when it names one.
 pub(super) fn encoding_indexes(
     words: usize,
     capacity: usize,
+    ranking: &RankingParams,
 ) -> Result<(Index, Index), LibraryError> {
-    Ok((
-        Index::with_capacity(Metric::L1, words, capacity)?,
-        Index::with_capacity(Metric::L1, words * (words + 1) / 2, capacity)?,
-    ))
+    let bof = Index::with_capacity(Metric::L1, words, capacity)?;
+    let ssbof = if ranking.ssbof_rows_dir.is_empty() {
+        Index::with_capacity(Metric::L1, words * (words + 1) / 2, capacity)?
+    } else {
+        // (rows to the file as they come: never all in memory at once)
+        let mut ssbof = Index::new(Metric::L1, words * (words + 1) / 2)?;
+        let file = tempfile::tempfile_in(&ranking.ssbof_rows_dir).map_err(|e| {
+            heatseek_index::IndexError::RowsFile {
+                message: format!("[ranking] ssbof_rows_dir {}: {e}", ranking.ssbof_rows_dir),
+            }
+        })?;
+        ssbof.keep_rows_in(file)?;
+        ssbof
+    };
+    Ok((bof, ssbof))
 }
 
 /// Readies freshly filled encoding indexes for searching: the SS-BoF codes
@@ -209,7 +224,7 @@ pub(super) fn load(
         collections: HashMap::new(),
     };
     if let (Some(v), true) = (&vocabulary, indexes) {
-        let (bof, ssbof) = encoding_indexes(v.vocabulary.words(), count)?;
+        let (bof, ssbof) = encoding_indexes(v.vocabulary.words(), count, ranking)?;
         snap.bof = Some(bof);
         snap.ssbof = Some(ssbof);
     }

@@ -38,6 +38,14 @@ pub struct RankingParams {
     /// at start.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub neighbourhood_max_shapes: Option<usize>,
+    /// Where the SS-BoF index keeps its f32 rows: empty, in memory; a
+    /// folder, in an unlinked temporary file there, mapped into memory
+    /// ([`heatseek_index::Index::keep_rows_in`]). With the 8-bit codes of a
+    /// large library a search reads the rows only of the candidates it
+    /// re-ranks, so a node then holds 1.2 KB of codes a shape instead of
+    /// 4.7 KB of rows, and the operating system the rest. Results are the
+    /// same.
+    pub ssbof_rows_dir: String,
 }
 
 impl Default for RankingParams {
@@ -47,6 +55,7 @@ impl Default for RankingParams {
             query_expansion: 4,
             neighbourhood: 25,
             neighbourhood_max_shapes: None,
+            ssbof_rows_dir: String::new(),
         }
     }
 }

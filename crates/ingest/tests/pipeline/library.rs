@@ -490,6 +490,7 @@ fn ranking_compares_normalized_bags_and_expands_the_query() {
         query_expansion: 2,
         neighbourhood: 3,
         neighbourhood_max_shapes: None,
+        ssbof_rows_dir: String::new(),
     });
     let r = |x: u64| -> f32 {
         let mut d: Vec<f32> = ids

@@ -1,13 +1,14 @@
 //! Opening a library streams the stored records, encodings and extrinsic
-//! descriptors into its indexes; an index's own error stops the open and
-//! comes back as that error, not as a store failure.
+//! descriptors into its indexes (the SS-BoF rows in memory or in a file);
+//! an index's own error stops the open and comes back as that error, not as
+//! a store failure.
 
 use std::sync::Arc;
 
 use crate::common::{self, run, upload};
 
 use heatseek_descriptor::VocabularyParams;
-use heatseek_ingest::{Library, LibraryError, Method, PipelineParams};
+use heatseek_ingest::{Library, LibraryError, Method, PipelineParams, RankingParams};
 use heatseek_mesh::shapes::{ellipsoid, torus};
 use heatseek_mesh::write;
 use heatseek_store::{SledStore, Store, StoreOptions};
@@ -65,6 +66,32 @@ fn a_reopened_library_answers_alike_and_a_stored_vector_of_another_length_is_an_
         let (library, worker) = common::open(&path, params(), VocabularyParams::default());
         assert_eq!(answers(&library, id), before);
         worker.shutdown();
+    }
+    {
+        // The SS-BoF rows in a file: the same answers.
+        let rows = tempfile::tempdir().unwrap();
+        let store: Arc<dyn Store> =
+            Arc::new(SledStore::open(&path, StoreOptions::default()).expect("store"));
+        let ranking = RankingParams {
+            ssbof_rows_dir: rows.path().to_string_lossy().into_owned(),
+            ..RankingParams::default()
+        };
+        let library =
+            Library::open_with(store, params(), VocabularyParams::default(), ranking).unwrap();
+        assert_eq!(answers(&library, id), before);
+        // A folder that does not exist is the rows file's error.
+        drop(library);
+        let store: Arc<dyn Store> =
+            Arc::new(SledStore::open(&path, StoreOptions::default()).expect("store"));
+        let ranking = RankingParams {
+            ssbof_rows_dir: rows.path().join("missing").to_string_lossy().into_owned(),
+            ..RankingParams::default()
+        };
+        match Library::open_with(store, params(), VocabularyParams::default(), ranking) {
+            Err(LibraryError::Index(e)) => assert_eq!(e.code(), "index.rows_file", "{e}"),
+            Err(e) => panic!("expected the rows file's error, got {e:?}"),
+            Ok(_) => panic!("a rows folder that does not exist was used"),
+        }
     }
     // The stored Shape DNA has `params().shape_dna` values; a library that
     // expects more cannot index it.
