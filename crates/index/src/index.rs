@@ -377,6 +377,16 @@ impl Index {
         Ok(())
     }
 
+    /// Room for `additional` more vectors (in the rows file, when the rows
+    /// are kept in one).
+    pub fn reserve(&mut self, additional: usize) -> Result<(), IndexError> {
+        self.data.reserve(additional.saturating_mul(self.dim))?;
+        self.ids.reserve(additional);
+        self.tags.reserve(additional);
+        self.rows.reserve(additional);
+        Ok(())
+    }
+
     /// Whether the rows are kept in a file ([`Index::keep_rows_in`]).
     pub fn rows_in_file(&self) -> bool {
         self.data.is_mapped()

@@ -121,8 +121,8 @@ impl Mapped {
         let bytes = capacity
             .checked_mul(4)
             .ok_or_else(|| std::io::Error::other("mapped rows too large"))?;
-        // The old map goes first: the file grows under no live view.
-        self.map = None;
+        // The file grows under the old map, which stays valid for its own
+        // length: if growing or mapping fails, the rows are as they were.
         self.file.set_len(bytes as u64)?;
         // SAFETY: the file is this index's own (an unlinked temporary file
         // or one the caller gave up): no other process or mapping changes

@@ -679,6 +679,9 @@ fn rows_kept_in_a_file_answer_as_rows_in_memory() {
     let mut file = Index::new(Metric::L1, d).unwrap();
     file.keep_rows_in(tempfile::tempfile().unwrap()).unwrap();
     assert!(file.rows_in_file() && !memory.rows_in_file());
+    // Room for 100 rows in the file, then growth past it by doubling.
+    file.reserve(100).unwrap();
+    assert_eq!(file.rows_file_bytes(), 100 * d * 4);
     for id in 0..600u64 {
         let v = rng.vector(d);
         let tag = (id % 3) as u32;

@@ -125,7 +125,8 @@ pub(super) fn encoding_indexes(
     let ssbof = if ranking.ssbof_rows_dir.is_empty() {
         Index::with_capacity(Metric::L1, words * (words + 1) / 2, capacity)?
     } else {
-        // (rows to the file as they come: never all in memory at once)
+        // (the room reserved in the file, not in memory: the rows go to the
+        // file as they come, never all in memory at once)
         let mut ssbof = Index::new(Metric::L1, words * (words + 1) / 2)?;
         let file = tempfile::tempfile_in(&ranking.ssbof_rows_dir).map_err(|e| {
             heatseek_index::IndexError::RowsFile {
@@ -133,6 +134,7 @@ pub(super) fn encoding_indexes(
             }
         })?;
         ssbof.keep_rows_in(file)?;
+        ssbof.reserve(capacity)?;
         ssbof
     };
     Ok((bof, ssbof))
