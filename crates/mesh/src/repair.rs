@@ -416,7 +416,7 @@ fn referenced(n: usize, faces: &[[u32; 3]]) -> Vec<u32> {
 /// the search is a sort and a sequential sweep. A window that holds many
 /// (points crafted to project alike, or a mesh that is mostly coincident
 /// points) switches to a hash grid, which is O(#V) whatever the layout.
-fn weld_map(vertices: &[[f64; 3]], lo: [f64; 3], dist: f64) -> Vec<u32> {
+pub(crate) fn weld_map(vertices: &[[f64; 3]], lo: [f64; 3], dist: f64) -> Vec<u32> {
     if dist <= 0.0 || !dist.is_finite() {
         let mut map = Vec::with_capacity(vertices.len());
         let mut exact: FastMap<[u64; 3], u32> =

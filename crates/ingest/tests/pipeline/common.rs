@@ -35,6 +35,16 @@ pub fn open(
     (library, worker)
 }
 
+/// The defaults with fewer eigenpairs and one solver thread: quick
+/// libraries of a few small meshes.
+pub fn small_params() -> PipelineParams {
+    PipelineParams {
+        eigenpairs: 120,
+        threads: 1,
+        ..PipelineParams::default()
+    }
+}
+
 /// An upload kept even if its mesh is already stored.
 pub fn upload(name: &str, bytes: Vec<u8>, file: &str, collection: Option<String>) -> NewUpload {
     NewUpload {

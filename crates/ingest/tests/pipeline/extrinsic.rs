@@ -5,18 +5,10 @@
 use crate::common::{self, run, upload};
 
 use heatseek_descriptor::VocabularyParams;
-use heatseek_ingest::{DescribeProgress, Method, PipelineParams, EXTRINSIC_KIND};
+use heatseek_ingest::{DescribeProgress, Method, EXTRINSIC_KIND};
 use heatseek_mesh::shapes::{capsule, ellipsoid, rotation, torus, transformed};
 use heatseek_mesh::{write, LoadOptions};
 use heatseek_store::ExtrinsicDescriptor;
-
-fn params() -> PipelineParams {
-    PipelineParams {
-        eigenpairs: 120,
-        threads: 1,
-        ..PipelineParams::default()
-    }
-}
 
 #[test]
 fn shapes_without_a_current_extrinsic_descriptor_get_one_from_their_uploads() {
@@ -38,7 +30,8 @@ fn shapes_without_a_current_extrinsic_descriptor_get_one_from_their_uploads() {
         ("capsule-a", capsule(0.35, 2.4, 2)),
     ];
     let (ids, computed) = {
-        let (library, worker) = common::open(&path, params(), VocabularyParams::default());
+        let (library, worker) =
+            common::open(&path, common::small_params(), VocabularyParams::default());
         let uploads = meshes
             .iter()
             .enumerate()
@@ -75,7 +68,8 @@ fn shapes_without_a_current_extrinsic_descriptor_get_one_from_their_uploads() {
         worker.shutdown();
         (ids, computed)
     };
-    let (library, _worker) = common::open(&path, params(), VocabularyParams::default());
+    let (library, _worker) =
+        common::open(&path, common::small_params(), VocabularyParams::default());
     assert_eq!(
         library.describe_progress(),
         DescribeProgress {

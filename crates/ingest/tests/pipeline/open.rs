@@ -13,14 +13,6 @@ use heatseek_mesh::shapes::{ellipsoid, torus};
 use heatseek_mesh::write;
 use heatseek_store::{SledStore, Store, StoreOptions};
 
-fn params() -> PipelineParams {
-    PipelineParams {
-        eigenpairs: 120,
-        threads: 1,
-        ..PipelineParams::default()
-    }
-}
-
 #[test]
 fn a_reopened_library_answers_alike_and_a_stored_vector_of_another_length_is_an_index_error() {
     let dir = tempfile::tempdir().unwrap();
@@ -50,7 +42,8 @@ fn a_reopened_library_answers_alike_and_a_stored_vector_of_another_length_is_an_
         .collect()
     };
     let (id, before) = {
-        let (library, worker) = common::open(&path, params(), VocabularyParams::default());
+        let (library, worker) =
+            common::open(&path, common::small_params(), VocabularyParams::default());
         let uploads = meshes
             .iter()
             .map(|(name, m)| upload(name, write::obj(m), &format!("{name}.obj"), None))
@@ -63,7 +56,8 @@ fn a_reopened_library_answers_alike_and_a_stored_vector_of_another_length_is_an_
         (id, before)
     };
     {
-        let (library, worker) = common::open(&path, params(), VocabularyParams::default());
+        let (library, worker) =
+            common::open(&path, common::small_params(), VocabularyParams::default());
         assert_eq!(answers(&library, id), before);
         worker.shutdown();
     }
@@ -76,8 +70,13 @@ fn a_reopened_library_answers_alike_and_a_stored_vector_of_another_length_is_an_
             ssbof_rows_dir: rows.path().to_string_lossy().into_owned(),
             ..RankingParams::default()
         };
-        let library =
-            Library::open_with(store, params(), VocabularyParams::default(), ranking).unwrap();
+        let library = Library::open_with(
+            store,
+            common::small_params(),
+            VocabularyParams::default(),
+            ranking,
+        )
+        .unwrap();
         assert_eq!(answers(&library, id), before);
         // A folder that does not exist is the rows file's error.
         drop(library);
@@ -87,19 +86,24 @@ fn a_reopened_library_answers_alike_and_a_stored_vector_of_another_length_is_an_
             ssbof_rows_dir: rows.path().join("missing").to_string_lossy().into_owned(),
             ..RankingParams::default()
         };
-        match Library::open_with(store, params(), VocabularyParams::default(), ranking) {
+        match Library::open_with(
+            store,
+            common::small_params(),
+            VocabularyParams::default(),
+            ranking,
+        ) {
             Err(LibraryError::Index(e)) => assert_eq!(e.code(), "index.rows_file", "{e}"),
             Err(e) => panic!("expected the rows file's error, got {e:?}"),
             Ok(_) => panic!("a rows folder that does not exist was used"),
         }
     }
-    // The stored Shape DNA has `params().shape_dna` values; a library that
+    // The stored Shape DNA has `common::small_params().shape_dna` values; a library that
     // expects more cannot index it.
     let store: Arc<dyn Store> =
         Arc::new(SledStore::open(&path, StoreOptions::default()).expect("store"));
     let longer = PipelineParams {
-        shape_dna: params().shape_dna + 5,
-        ..params()
+        shape_dna: common::small_params().shape_dna + 5,
+        ..common::small_params()
     };
     match Library::open(store, longer, VocabularyParams::default()) {
         Err(LibraryError::Index(e)) => {

@@ -179,18 +179,12 @@ fn representatives(mesh: &Mesh, of: &[u32], count: usize, h: f64) -> Vec<u32> {
             + 2.0 * q[8] * z
             + q[9]
     };
+    // (the repair's exact weld: each vertex to the first at its position)
     let mut coincident = vec![false; v.len()];
-    let mut first: std::collections::HashMap<[u64; 3], u32> =
-        std::collections::HashMap::with_capacity(v.len());
-    for (i, p) in v.iter().enumerate() {
-        match first.entry(p.map(f64::to_bits)) {
-            std::collections::hash_map::Entry::Occupied(e) => {
-                coincident[i] = true;
-                coincident[*e.get() as usize] = true;
-            }
-            std::collections::hash_map::Entry::Vacant(e) => {
-                e.insert(i as u32);
-            }
+    for (i, &first) in crate::repair::weld_map(v, [0.0; 3], 0.0).iter().enumerate() {
+        if first as usize != i {
+            coincident[i] = true;
+            coincident[first as usize] = true;
         }
     }
     let mut best = vec![(u8::MAX, f64::INFINITY, u32::MAX); count];

@@ -12,7 +12,7 @@ use super::degenerate::distinct_faces;
 use super::gaps::compact;
 use super::groups::{coordinate_groups, group_grid, GROUP_GRID_BITS};
 use super::pose::canonical_order;
-use crate::vector::{bounding_box, diagonal, sub};
+use crate::vector::{bounding_box, diagonal};
 use crate::Mesh;
 
 /// How [`simplify`] reached the band.
@@ -48,7 +48,7 @@ impl Simplified {
 /// mesh orders near-equal errors by the last bits of the positions, and
 /// each changed choice changes those after it (a float32 copy of TOSCA's
 /// victoria0, 45,659 vertices, kept 3,395 of its 3,997 working vertices;
-/// clustered first, all 3,984). Below it the collapse sees few enough
+/// clustered first, every one of them). Below it the collapse sees few enough
 /// vertices that rounding changes none of its choices (Sumner's camel,
 /// CraGL's wolf: every working vertex kept). Clustering is also linear and
 /// cheap where edge collapse costs about 1.4 µs per input vertex (5.6 s on
@@ -117,16 +117,7 @@ pub(crate) fn cluster_coarse(mesh: &Mesh, max_vertices: usize) -> Option<Mesh> {
     if mesh.vertices.len() > UNSORTED_ABOVE * max_vertices {
         return sloppy_coarse(mesh, max_vertices).map(canonical_order);
     }
-    let v = &mesh.vertices;
-    let area: f64 = mesh
-        .faces
-        .iter()
-        .map(|f| {
-            let [a, b, c] = f.map(|i| v[i as usize]);
-            0.5 * crate::vector::norm(crate::vector::cross(sub(b, a), sub(c, a)))
-        })
-        .sum();
-    super::cells::cluster_into(mesh, area, CLUSTER_TO * max_vertices)
+    super::cells::cluster_into(mesh, mesh.total_area(), CLUSTER_TO * max_vertices)
 }
 
 /// meshoptimizer's vertex clustering to about [`SLOPPY_TO`] × the target
@@ -186,9 +177,9 @@ pub(crate) fn f32_positions(vertices: &[[f64; 3]]) -> Vec<[f32; 3]> {
             c
         }
     });
+    let step = collapse_grid(diag);
     let snapped = [0, 1, 2].map(|k| {
         let (rank, values) = coordinate_groups(vertices, k, diag);
-        let step = collapse_grid(diag);
         rank.into_iter()
             .map(|g| {
                 if step > 0.0 {
