@@ -25,6 +25,12 @@ pub enum Bench {
     /// Class retrieval of the extrinsic descriptors (D2, depth buffer,
     /// spherical harmonics) and their fusions with given distances.
     Extrinsic(crate::bench_extrinsic::ExtrinsicArgs),
+    /// Add synthetic shapes drawn around a store's own shapes (a benchmark
+    /// embedded in a large library).
+    Distractors(crate::bench_radii::DistractorArgs),
+    /// The partitioned neighbourhood build of a store's SS-BoF bags against
+    /// the exact radii.
+    Radii(crate::bench_radii::RadiiArgs),
 }
 
 #[derive(clap::Args)]
@@ -76,6 +82,8 @@ pub fn run(bench: &Bench) -> anyhow::Result<ExitCode> {
         Bench::Eigen(args) => eigen(args),
         Bench::Store(args) => crate::bench_store::run(args),
         Bench::Extrinsic(args) => crate::bench_extrinsic::run(args),
+        Bench::Distractors(args) => crate::bench_radii::distractors(args),
+        Bench::Radii(args) => crate::bench_radii::radii(args),
     }
 }
 

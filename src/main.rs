@@ -25,6 +25,7 @@ use clap::{Parser, Subcommand};
 
 mod bench;
 mod bench_extrinsic;
+mod bench_radii;
 mod bench_store;
 mod benchmark_cmd;
 mod config;

@@ -63,9 +63,10 @@ class SearchResult:
     vocabulary: Optional[int]
     took_ms: float
     query: Dict[str, Any] = field(default_factory=dict)
-    #: Which ranking answered: ``{"scaled": True, "k": 25, "vocabulary": 3}``,
-    #: or ``scaled`` False with a ``reason`` (distances are then plain L1,
-    #: not "about 1 at a typical neighbour").
+    #: Which ranking answered: ``{"scaled": True, "k": 25, "vocabulary": 3,
+    #: "radii": "exact"}`` (``"approximate"`` for radii of a partitioned
+    #: build, in large libraries), or ``scaled`` False with a ``reason``
+    #: (distances are then plain L1, not "about 1 at a typical neighbour").
     ranking: Dict[str, Any] = field(default_factory=dict)
     raw: Dict[str, Any] = field(default_factory=dict, repr=False)
 

@@ -12,8 +12,10 @@ use crate::rows::Rows;
 use crate::topk::{Scored, TopK};
 use crate::{IndexError, Metric};
 
+mod build;
 mod scales;
 
+pub use build::{NeighbourhoodBuild, NeighbourhoodStep, DEFAULT_PROBES, EXACT_BUILD_TERMS};
 pub use scales::{NeighbourhoodCheckpoint, Restored};
 
 /// Largest supported dimension: the u8 code kernel sums 255² per entry in u32.
@@ -139,6 +141,8 @@ pub struct Index {
     /// Each row's distances to its k nearest other rows, if kept
     /// ([`Index::keep_neighbourhoods`]).
     neighbourhoods: Option<Neighbourhoods>,
+    /// How lists still to compute are computed.
+    neighbourhood_build: NeighbourhoodBuild,
     /// Inserts and removals so far (see [`Index::neighbourhood_lists_for`]).
     generation: u64,
 }
@@ -175,6 +179,7 @@ impl Index {
             rows: HashMap::with_capacity(capacity),
             codes: None,
             neighbourhoods: None,
+            neighbourhood_build: NeighbourhoodBuild::default(),
             generation: 0,
         })
     }
@@ -257,6 +262,12 @@ impl Index {
                 }
                 let list = n.list_of(&distances, &self.ids, None);
                 n.push(list);
+                if let Some(p) = &mut n.partition {
+                    // (a partitioned build in progress: the new row is a
+                    // candidate of the lists still to compute)
+                    let near = p.nearest(self.metric, d, &[vector], false);
+                    p.push(&near[0]);
+                }
             }
         }
         if let Some(&r) = self.rows.get(&id) {

@@ -37,14 +37,17 @@ mod error;
 mod index;
 mod kernel;
 mod metric;
+mod nearest;
 mod neighbourhood;
+mod partition;
 mod rows;
 mod topk;
 
 pub use error::IndexError;
 pub use index::{
-    Filter, Hit, Index, NeighbourhoodCheckpoint, NeighbourhoodLists, Parallel, Restored,
-    SearchParams, SearchStats,
+    Filter, Hit, Index, NeighbourhoodBuild, NeighbourhoodCheckpoint, NeighbourhoodLists,
+    NeighbourhoodStep, Parallel, Restored, SearchParams, SearchStats, DEFAULT_PROBES,
+    EXACT_BUILD_TERMS,
 };
 pub use metric::Metric;
-pub use neighbourhood::Near;
+pub use nearest::Near;

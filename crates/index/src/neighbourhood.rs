@@ -24,22 +24,9 @@
 
 use rayon::prelude::*;
 
+pub(crate) use crate::nearest::{k_nearest, offer, Near, TILE};
+use crate::partition::Partition;
 use crate::{kernel, Metric};
-
-/// Rows per tile of [`Neighbourhoods::build`] and [`lists_of`]: 16 rows of
-/// D = 1176 f32 (75 KB) stay in the L2 cache while every other row streams
-/// past them once, so the N²·D/2 distances of a build are compute-bound
-/// instead of reading the whole matrix once per row.
-const TILE: usize = 16;
-
-/// One entry of a row's list: the distance to another row, and that row's
-/// id (so that a list restored from a checkpoint can tell whether a shape
-/// deleted since was among its nearest).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Near {
-    pub distance: f32,
-    pub id: u64,
-}
 
 /// The k smallest distances of every row to the other rows.
 #[derive(Debug, Clone)]
@@ -54,6 +41,12 @@ pub(crate) struct Neighbourhoods {
     pub built: Vec<bool>,
     /// Rows whose list is still to be computed.
     pub pending: usize,
+    /// The clusters of a partitioned build in progress (dropped once no
+    /// list is pending).
+    pub partition: Option<Partition>,
+    /// Whether some list was computed by a partitioned build (among the
+    /// rows of the clusters nearest to it, not every row).
+    pub approximate: bool,
 }
 
 impl Neighbourhoods {
@@ -64,6 +57,8 @@ impl Neighbourhoods {
             scales: Vec::new(),
             built: Vec::new(),
             pending: 0,
+            partition: None,
+            approximate: false,
         }
     }
 
@@ -75,6 +70,8 @@ impl Neighbourhoods {
             scales: vec![0.0; rows],
             built: vec![false; rows],
             pending: rows,
+            partition: None,
+            approximate: false,
         }
     }
 
@@ -173,6 +170,9 @@ impl Neighbourhoods {
         if !self.built[r] {
             self.built[r] = true;
             self.pending -= 1;
+            if self.pending == 0 {
+                self.partition = None;
+            }
         }
     }
 
@@ -185,8 +185,14 @@ impl Neighbourhoods {
     }
 
     pub fn swap_remove(&mut self, r: usize) {
+        if let Some(p) = &mut self.partition {
+            p.swap_remove(r);
+        }
         if !self.built[r] {
             self.pending -= 1;
+            if self.pending == 0 {
+                self.partition = None;
+            }
         }
         self.lists.swap_remove(r);
         self.scales.swap_remove(r);
@@ -202,6 +208,7 @@ impl Neighbourhoods {
                 .sum::<usize>()
             + self.scales.capacity() * 4
             + self.built.capacity()
+            + self.partition.as_ref().map_or(0, Partition::memory_bytes)
     }
 }
 
@@ -218,47 +225,10 @@ pub(crate) fn lists_of(
     k: usize,
     parallel: bool,
 ) -> Vec<Vec<Near>> {
-    let k = k.max(1);
     let row = |i: usize| &data[i * dim..(i + 1) * dim];
-    // Blocks of rows that stay in L2 while each target of the tile is
-    // measured against them by the block kernel (one call a block, not a
-    // call a pair: at small D the call dominated).
-    let block = (256 * 1024 / (4 * dim.max(1))).clamp(1, 1024);
-    let tile = |own: &[usize]| {
-        let mut lists = vec![Vec::with_capacity(k + 1); own.len()];
-        let mut out = vec![0f32; block];
-        for (b, rows_b) in data.chunks(block * dim).enumerate() {
-            let n = rows_b.len() / dim;
-            for (list, &i) in lists.iter_mut().zip(own) {
-                kernel::block_f32(metric, rows_b, row(i), &mut out[..n]);
-                for (r, &d) in out[..n].iter().enumerate() {
-                    let j = b * block + r;
-                    if j != i {
-                        offer(list, k, d, ids[j]);
-                    }
-                }
-            }
-        }
-        lists
-    };
-    if parallel {
-        targets.par_chunks(TILE).flat_map_iter(tile).collect()
-    } else {
-        targets.chunks(TILE).flat_map(tile).collect()
-    }
-}
-
-/// Inserts distance `d` (to row `id`) into the ascending `list` of at most
-/// `k` entries if it is among the k smallest; returns whether the list
-/// changed.
-pub(crate) fn offer(list: &mut Vec<Near>, k: usize, d: f32, id: u64) -> bool {
-    if list.len() == k && list.last().is_some_and(|last| d >= last.distance) {
-        return false;
-    }
-    let at = list.partition_point(|x| x.distance <= d);
-    list.insert(at, Near { distance: d, id });
-    list.truncate(k);
-    true
+    let queries: Vec<(&[f32], Option<u64>)> =
+        targets.iter().map(|&i| (row(i), Some(ids[i]))).collect();
+    k_nearest(metric, dim, data, ids, None, &queries, k, parallel)
 }
 
 /// The mean distance of `list` (0 when empty), summed in f64.

@@ -28,7 +28,7 @@ pub use admission::{
 pub use heatseek_index::IndexError;
 pub use library::{
     spawn_describer, spawn_radii_builder, Committed, DescribeProgress, FeedStatus, Library,
-    LibraryError, LibraryStats, Match, Method, QueryVectors, RankingInfo, SearchResult,
+    LibraryError, LibraryStats, Match, Method, QueryVectors, Radii, RankingInfo, SearchResult,
     StuckChange, DUPLICATE_TOLERANCE,
 };
 pub use pipeline::{
@@ -36,7 +36,7 @@ pub use pipeline::{
     solve_verified, Loaded, PipelineParams, Processed, EIGEN_INTRINSIC_FALLBACKS, EIGEN_RETRIES,
     EIGEN_UNVERIFIED, EXTRINSIC_KIND, EXTRINSIC_VALUES, FALLBACK_ATTEMPT_OFFSET,
 };
-pub use ranking::{BagNormalization, RankingParams};
+pub use ranking::{BagNormalization, RadiiBuild, RankingParams};
 pub use settings::{SettingsCheck, PIPELINE_REVISION};
 pub use worker::{retrain_as_task, LeaseRenewer, Listener, Retrained, Worker, WorkerConfig};
 

@@ -3,7 +3,7 @@
 
 use std::time::{Duration, UNIX_EPOCH};
 
-use heatseek_ingest::{Match, RankingInfo, SearchResult};
+use heatseek_ingest::{Match, Radii, RankingInfo, SearchResult};
 use heatseek_store::{ShapeRecord, Task, TaskKind, VocabularyRecord};
 use serde::Serialize;
 use serde_json::Value;
@@ -223,7 +223,7 @@ impl From<&Match> for MatchView {
 /// neighbourhood radii (`scaled`: about 1 at a shape's typical neighbour),
 /// or plain distances, with the reason.
 #[derive(Serialize, ToSchema)]
-#[schema(example = json!({"scaled": true, "k": 25, "vocabulary": 3}))]
+#[schema(example = json!({"scaled": true, "k": 25, "vocabulary": 3, "radii": "exact"}))]
 pub struct RankingView {
     pub scaled: bool,
     /// `[ranking] neighbourhood`: the radius is the mean distance to this
@@ -231,6 +231,12 @@ pub struct RankingView {
     pub k: usize,
     /// The vocabulary version the radii belong to.
     pub vocabulary: Option<u32>,
+    /// How the radii were computed, when scaled: `exact` (each shape's k
+    /// nearest among all) or `approximate` (a partitioned build, used
+    /// where the exact one would take too long: `[ranking] radii`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<String>, example = "exact")]
+    pub radii: Option<&'static str>,
     /// Why the distances are not scaled (absent when they are): Shape DNA,
     /// scaling off, or the radii still being computed after a start.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -243,6 +249,10 @@ impl From<&RankingInfo> for RankingView {
             scaled: r.scaled,
             k: r.k,
             vocabulary: r.vocabulary,
+            radii: r.radii.map(|x| match x {
+                Radii::Exact => "exact",
+                Radii::Approximate => "approximate",
+            }),
             reason: r.reason.clone(),
         }
     }

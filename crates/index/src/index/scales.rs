@@ -12,6 +12,9 @@ use crate::{Filter, IndexError};
 #[derive(Debug, Clone, PartialEq)]
 pub struct NeighbourhoodCheckpoint {
     pub k: usize,
+    /// Whether some list came from a partitioned build
+    /// ([`Index::neighbourhoods_approximate`]).
+    pub approximate: bool,
     /// (id, its list: ascending distances to the ids of its nearest).
     pub rows: Vec<(u64, Vec<Near>)>,
 }
@@ -46,10 +49,10 @@ impl Index {
         let parallel = self.data.len() >= PARALLEL_MIN_ENTRIES / 16;
         match &self.neighbourhoods {
             Some(n) if n.k == k && n.pending == 0 => {}
-            Some(n) if n.k == k && n.pending < self.len() => {
-                let ids = self.pending_neighbourhood_ids(usize::MAX);
-                let lists = self.neighbourhood_lists_for(&ids);
-                self.set_neighbourhood_lists(lists);
+            Some(n) if n.k == k && n.pending < self.len() => self.complete_pending_neighbourhoods(),
+            _ if self.partitioned_probes(self.len()).is_some() => {
+                self.neighbourhoods = Some(Neighbourhoods::planned(k, self.len()));
+                self.complete_pending_neighbourhoods();
             }
             _ => {
                 self.neighbourhoods = Some(Neighbourhoods::build(
@@ -150,7 +153,7 @@ impl Index {
         self.complete_neighbourhoods().map(|n| n.k)
     }
 
-    fn complete_neighbourhoods(&self) -> Option<&Neighbourhoods> {
+    pub(super) fn complete_neighbourhoods(&self) -> Option<&Neighbourhoods> {
         self.neighbourhoods.as_ref().filter(|n| n.pending == 0)
     }
 
@@ -207,6 +210,7 @@ impl Index {
         let n = self.complete_neighbourhoods()?;
         Some(NeighbourhoodCheckpoint {
             k: n.k,
+            approximate: n.approximate,
             rows: self
                 .ids
                 .iter()
@@ -222,10 +226,13 @@ impl Index {
     /// pending, as is every row added since); each row added since is
     /// offered to the kept lists now (one pass over the rows each). The
     /// pending lists are computed as after [`Index::plan_neighbourhoods`];
-    /// once they are, every list is the exact one.
+    /// once they are, every list is the one an exact build would give,
+    /// unless the checkpoint's came from a partitioned build (its lists are
+    /// then kept as they were, see [`crate::NeighbourhoodBuild`]).
     pub fn restore_neighbourhoods(&mut self, checkpoint: NeighbourhoodCheckpoint) -> Restored {
         let k = checkpoint.k.max(1);
         let mut n = Neighbourhoods::planned(k, self.len());
+        n.approximate = checkpoint.approximate;
         let mut report = Restored::default();
         let mut seen = HashSet::with_capacity(checkpoint.rows.len());
         for (id, list) in checkpoint.rows {
@@ -247,12 +254,40 @@ impl Index {
             .filter(|&r| !seen.contains(&self.ids[r]))
             .collect();
         report.added = added.len();
-        for r in added {
-            // (added rows stay pending, so this reaches kept lists only)
-            let distances = self.distances_to(&self.data[r * self.dim..(r + 1) * self.dim]);
-            for (j, &d) in distances.iter().enumerate() {
-                if j != r {
-                    n.offer_to(j, d, self.ids[r]);
+        let kept: Vec<usize> = (0..self.len()).filter(|&r| n.built[r]).collect();
+        if added.len() <= kept.len() {
+            for r in added {
+                // (added rows stay pending, so this reaches kept lists only)
+                let distances = self.distances_to(&self.data[r * self.dim..(r + 1) * self.dim]);
+                for (j, &d) in distances.iter().enumerate() {
+                    if j != r {
+                        n.offer_to(j, d, self.ids[r]);
+                    }
+                }
+            }
+        } else if !kept.is_empty() {
+            // More rows added than kept (a small checkpoint of a library
+            // that grew): each kept list against the added rows only, not
+            // each added row against every row.
+            let d = self.dim;
+            let queries: Vec<(&[f32], Option<u64>)> = kept
+                .iter()
+                .map(|&r| (&self.data[r * d..(r + 1) * d], Some(self.ids[r])))
+                .collect();
+            let parallel = self.data.len() >= PARALLEL_MIN_ENTRIES / 16;
+            let lists = neighbourhood::k_nearest(
+                self.metric,
+                d,
+                &self.data,
+                &self.ids,
+                Some(&added),
+                &queries,
+                k,
+                parallel,
+            );
+            for (&r, list) in kept.iter().zip(lists) {
+                for e in list {
+                    n.offer_to(r, e.distance, e.id);
                 }
             }
         }

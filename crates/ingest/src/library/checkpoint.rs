@@ -17,7 +17,10 @@ use super::Library;
 use crate::ranking::RankingParams;
 
 /// The first bytes of an encoded checkpoint (and its layout's version).
-const MAGIC: &[u8; 8] = b"HSRADII1";
+const MAGIC: &[u8; 8] = b"HSRADII2";
+/// The layout before each index's checkpoint said whether it is
+/// approximate (read as exact).
+const MAGIC_1: &[u8; 8] = b"HSRADII1";
 
 impl Library {
     /// Writes the complete radii of the current vocabulary to the store (a
@@ -73,7 +76,17 @@ pub(super) fn restore(
         );
         return Ok(false);
     };
+    if ranking.radii == crate::RadiiBuild::Exact && (b.approximate || ss.approximate) {
+        tracing::info!(
+            vocabulary = version,
+            "the stored radii checkpoint is of a partitioned build and [ranking] radii = \"exact\": \
+             the radii are computed"
+        );
+        return Ok(false);
+    }
     let started = Instant::now();
+    bof.set_neighbourhood_build(ranking.radii.neighbourhood_build());
+    ssbof.set_neighbourhood_build(ranking.radii.neighbourhood_build());
     let rb = bof.restore_neighbourhoods(b);
     let rs = ssbof.restore_neighbourhoods(ss);
     tracing::info!(
@@ -94,8 +107,9 @@ fn settings_tag(ranking: &RankingParams) -> String {
 }
 
 /// `MAGIC`, the settings tag (u16 length + bytes), then BoF's and SS-BoF's
-/// checkpoints: k u32, rows u64, each row id u64, entries u16, entries ×
-/// (distance f32, id u64); little-endian.
+/// checkpoints: k u32, approximate u8 (0 or 1), rows u64, each row id u64,
+/// entries u16, entries × (distance f32, id u64); little-endian. (Layout 1,
+/// `MAGIC_1`, had no approximate byte.)
 fn encode(
     ranking: &RankingParams,
     bof: &NeighbourhoodCheckpoint,
@@ -116,6 +130,7 @@ fn encode(
     out.extend_from_slice(tag.as_bytes());
     for c in [bof, ssbof] {
         out.extend_from_slice(&(c.k as u32).to_le_bytes());
+        out.push(c.approximate as u8);
         out.extend_from_slice(&(c.rows.len() as u64).to_le_bytes());
         for (id, list) in &c.rows {
             out.extend_from_slice(&id.to_le_bytes());
@@ -159,15 +174,25 @@ fn decode(
         }
     }
     let mut r = Reader(data);
-    if r.take(MAGIC.len())? != MAGIC {
-        return None;
-    }
+    let layout = match r.take(MAGIC.len())? {
+        m if m == MAGIC => 2,
+        m if m == MAGIC_1 => 1,
+        _ => return None,
+    };
     let tag_len = r.u16()? as usize;
     if r.take(tag_len)? != settings_tag(ranking).as_bytes() {
         return None;
     }
     let mut one = || -> Option<NeighbourhoodCheckpoint> {
         let k = r.u32()? as usize;
+        let approximate = match layout {
+            1 => false,
+            _ => match r.take(1)?[0] {
+                0 => false,
+                1 => true,
+                _ => return None,
+            },
+        };
         let rows = r.u64()? as usize;
         // (each row takes at least 10 bytes: a corrupt count cannot make
         // it allocate beyond the data)
@@ -186,7 +211,11 @@ fn decode(
             }
             out.push((id, list));
         }
-        Some(NeighbourhoodCheckpoint { k, rows: out })
+        Some(NeighbourhoodCheckpoint {
+            k,
+            approximate,
+            rows: out,
+        })
     };
     let bof = one()?;
     let ssbof = one()?;

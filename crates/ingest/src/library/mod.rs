@@ -42,7 +42,7 @@ pub use commit::PreparedCommit;
 pub(super) use describe::Undescribable;
 pub use describe::{spawn_describer, DescribeProgress};
 pub use fused::{SURE_COUNT, SURE_DISTANCE};
-pub use radii::{spawn_radii_builder, RankingInfo};
+pub use radii::{spawn_radii_builder, Radii, RankingInfo};
 pub use status::{FeedStatus, StuckChange};
 pub use types::{
     Committed, LibraryError, LibraryStats, Match, Method, QueryVectors, SearchResult,

@@ -33,8 +33,24 @@ pub struct RankingInfo {
     /// `[ranking] neighbourhood`.
     pub k: usize,
     pub vocabulary: Option<u32>,
+    /// How the radii that scaled the distances were computed (absent when
+    /// not scaled).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub radii: Option<Radii>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reason: Option<String>,
+}
+
+/// How the radii were computed ([`crate::RadiiBuild`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Radii {
+    /// Each shape's k nearest among every shape.
+    Exact,
+    /// Some shapes' k nearest among the shapes of the clusters nearest to
+    /// them (a partitioned build); the radius is then at most a little
+    /// larger than the exact one (docs/scaling.md measures by how much).
+    Approximate,
 }
 
 /// Distance terms (targets × rows × dimension) of one step of the build:
@@ -53,6 +69,7 @@ impl RankingInfo {
             scaled: false,
             k,
             vocabulary,
+            radii: None,
             reason: Some(reason),
         };
         match method {
@@ -79,6 +96,11 @@ impl RankingInfo {
                 scaled: true,
                 k,
                 vocabulary,
+                radii: Some(if index.neighbourhoods_approximate() == Some(true) {
+                    Radii::Approximate
+                } else {
+                    Radii::Exact
+                }),
                 reason: None,
             },
             Some((_, pending)) => plain(format!(
@@ -134,16 +156,13 @@ impl Library {
                 .into_iter()
                 .enumerate()
                 .filter_map(|(which, index)| {
-                    let index = index?;
-                    let entries = index.len().max(1) * index.dim();
-                    let rows = 16 * (STEP_WORK / (16 * entries)).clamp(2, 256);
-                    let ids = index.pending_neighbourhood_ids(rows);
-                    (!ids.is_empty()).then(|| (which, index.neighbourhood_lists_for(&ids)))
+                    let step = index?.neighbourhood_step(STEP_WORK);
+                    (!step.is_empty()).then_some((which, step))
                 })
                 .collect::<Vec<_>>()
         };
         let mut s = self.write();
-        for (which, lists) in computed {
+        for (which, step) in computed {
             let index = if which == 0 {
                 s.bof.as_mut()
             } else {
@@ -151,7 +170,7 @@ impl Library {
             };
             if let Some(index) = index {
                 // (cannot be refused: the writer lock was held throughout)
-                index.set_neighbourhood_lists(lists);
+                index.apply_neighbourhood_step(step);
             }
         }
         drop(s);

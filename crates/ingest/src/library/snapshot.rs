@@ -155,6 +155,8 @@ pub(super) fn finish_indexes(
         ssbof.build_codes();
     }
     let k = ranking.neighbourhood;
+    bof.set_neighbourhood_build(ranking.radii.neighbourhood_build());
+    ssbof.set_neighbourhood_build(ranking.radii.neighbourhood_build());
     if now {
         let started = Instant::now();
         bof.keep_neighbourhoods(k);

@@ -45,7 +45,7 @@ mod rank;
 
 pub use contextual::scaled_distance;
 pub use expansion::expand_query;
-pub use params::{normalize_bag, BagNormalization, RankingParams};
+pub use params::{normalize_bag, BagNormalization, RadiiBuild, RankingParams};
 pub(crate) use rank::rank;
 
 #[cfg(test)]

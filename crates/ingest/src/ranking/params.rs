@@ -17,6 +17,39 @@ pub enum BagNormalization {
     Hellinger,
 }
 
+/// How the neighbourhood radii are computed where no checkpoint holds them
+/// (`[ranking] radii`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum RadiiBuild {
+    /// Exact while that costs at most about three minutes of two cores
+    /// (about 58,000 shapes for SS-BoF), partitioned beyond
+    /// ([`heatseek_index::NeighbourhoodBuild::Auto`]).
+    #[default]
+    Auto,
+    /// Every shape against every shape, O(N²·D), whatever it costs (about
+    /// 15 hours at 1M shapes on two cores); a checkpoint of partitioned
+    /// radii is not taken.
+    Exact,
+    /// Partitioned whatever the size: each shape against the shapes of
+    /// the clusters nearest to it (an inverted file, O(N^1.5·D)).
+    Partitioned,
+}
+
+impl RadiiBuild {
+    /// The index's build of this setting.
+    pub fn neighbourhood_build(self) -> heatseek_index::NeighbourhoodBuild {
+        use heatseek_index::NeighbourhoodBuild as B;
+        match self {
+            RadiiBuild::Auto => B::Auto,
+            RadiiBuild::Exact => B::Exact,
+            RadiiBuild::Partitioned => B::Partitioned {
+                probes: heatseek_index::DEFAULT_PROBES,
+            },
+        }
+    }
+}
+
 /// `[ranking]` in the configuration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -33,6 +66,10 @@ pub struct RankingParams {
     /// these scaled values, about 1 at a shape's typical neighbour. 25 by the
     /// study (about one benchmark class: 15 to 40 were all better than none).
     pub neighbourhood: usize,
+    /// How the radii are computed where none are kept: `auto` (exact up to
+    /// about 58,000 shapes, partitioned beyond: responses then say
+    /// `"radii": "approximate"`), `exact`, `partitioned`.
+    pub radii: RadiiBuild,
     /// No longer used (read so that older configuration files still load):
     /// libraries of any size keep the scaling. A value set is warned about
     /// at start.
@@ -54,6 +91,7 @@ impl Default for RankingParams {
             bag_normalization: BagNormalization::Hellinger,
             query_expansion: 4,
             neighbourhood: 25,
+            radii: RadiiBuild::Auto,
             neighbourhood_max_shapes: None,
             ssbof_rows_dir: String::new(),
         }

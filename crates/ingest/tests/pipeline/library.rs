@@ -489,8 +489,7 @@ fn ranking_compares_normalized_bags_and_expands_the_query() {
         bag_normalization: BagNormalization::Hellinger,
         query_expansion: 2,
         neighbourhood: 3,
-        neighbourhood_max_shapes: None,
-        ssbof_rows_dir: String::new(),
+        ..RankingParams::default()
     });
     let r = |x: u64| -> f32 {
         let mut d: Vec<f32> = ids
@@ -530,6 +529,7 @@ fn ranking_compares_normalized_bags_and_expands_the_query() {
             scaled: true,
             k: 3,
             vocabulary: Some(v),
+            radii: Some(heatseek_ingest::Radii::Exact),
             reason: None
         }
     );

@@ -8,7 +8,9 @@ use std::sync::Arc;
 use crate::common::{self, run, upload};
 
 use heatseek_descriptor::VocabularyParams;
-use heatseek_ingest::{Library, LibraryError, Method, PipelineParams, RankingParams};
+use heatseek_ingest::{
+    Library, LibraryError, Method, PipelineParams, Radii, RadiiBuild, RankingParams,
+};
 use heatseek_mesh::shapes::{ellipsoid, torus};
 use heatseek_mesh::write;
 use heatseek_store::{SledStore, Store, StoreOptions};
@@ -112,4 +114,76 @@ fn a_reopened_library_answers_alike_and_a_stored_vector_of_another_length_is_an_
         Err(e) => panic!("expected the index's error, got {e:?}"),
         Ok(_) => panic!("a Shape DNA of another length was indexed"),
     }
+}
+
+#[test]
+fn partitioned_radii_are_said_approximate_and_a_node_that_wants_exact_ones_computes_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("db");
+    let id = {
+        let (library, worker) =
+            common::open(&path, common::small_params(), VocabularyParams::default());
+        let uploads = [
+            ("torus", torus(1.0, 0.35, 40, 16)),
+            ("ellipsoid", ellipsoid(1.0, 0.7, 0.35, 3)),
+            ("flat-torus", torus(1.0, 0.15, 40, 16)),
+            ("round", ellipsoid(1.0, 0.9, 0.8, 3)),
+        ]
+        .iter()
+        .map(|(name, m)| upload(name, write::obj(m), &format!("{name}.obj"), None))
+        .collect();
+        let id = run(&library, &worker, uploads)[0].shape().unwrap();
+        common::retrain(&library, &worker);
+        worker.shutdown();
+        id
+    };
+    let serve = |radii: RadiiBuild| {
+        let store: Arc<dyn Store> =
+            Arc::new(SledStore::open(&path, StoreOptions::default()).expect("store"));
+        let ranking = RankingParams {
+            neighbourhood: 2,
+            radii,
+            ..RankingParams::default()
+        };
+        let library = Library::open_serving(
+            store,
+            common::small_params(),
+            VocabularyParams::default(),
+            ranking,
+        )
+        .unwrap();
+        let pending = library.radii_pending();
+        let mut steps = 0;
+        while library.build_radii_step() > 0 {
+            steps += 1;
+            assert!(steps < 100, "the build ends");
+        }
+        (library, pending)
+    };
+    let ranked = |library: &Library| {
+        let r = library.similar(id, Method::Ssbof, 3, None).unwrap();
+        assert!(r.ranking.scaled, "{:?}", r.ranking);
+        (r.ranking.radii, r.matches)
+    };
+    // A partitioned build: its responses and its checkpoint say so.
+    let (library, pending) = serve(RadiiBuild::Partitioned);
+    assert_eq!(pending, 8, "every list of BoF and SS-BoF computed");
+    let (radii, approximate) = ranked(&library);
+    assert_eq!(radii, Some(Radii::Approximate));
+    assert_eq!(library.bag_ranking_info().radii, Some(Radii::Approximate));
+    assert!(library.checkpoint_radii().unwrap());
+    drop(library);
+    // The default takes the checkpoint as it is, and still says approximate.
+    let (library, pending) = serve(RadiiBuild::Auto);
+    assert_eq!(pending, 0, "taken from the checkpoint");
+    assert_eq!(
+        ranked(&library),
+        (Some(Radii::Approximate), approximate.clone())
+    );
+    drop(library);
+    // A node that wants exact radii computes its own, and says exact (here
+    // every cluster is probed, so the lists, and the ranking, are the same).
+    let (library, pending) = serve(RadiiBuild::Exact);
+    assert_eq!(pending, 8, "the approximate checkpoint is not taken");
+    assert_eq!(ranked(&library), (Some(Radii::Exact), approximate));
 }
