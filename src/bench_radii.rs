@@ -43,6 +43,11 @@ pub struct DistractorArgs {
     members: usize,
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Keep the store's radii checkpoint (its shapes' lists are then taken
+    /// at the next open and offered the distractors exactly, so that they
+    /// are the exact lists; only the distractors' own are computed).
+    #[arg(long)]
+    keep_radii: bool,
 }
 
 #[derive(clap::Args)]
@@ -56,6 +61,10 @@ pub struct RadiiArgs {
     /// Shapes whose exact lists are computed (spread over the ids).
     #[arg(long, default_value_t = 1000)]
     sample: usize,
+    /// Sample only the shapes of ids FIRST..=LAST (a benchmark's shapes
+    /// among distractors added after them).
+    #[arg(long, value_name = "FIRST..=LAST", value_parser = parse_ids)]
+    ids: Option<(u64, u64)>,
     #[arg(long)]
     json: bool,
 }
@@ -154,7 +163,9 @@ pub fn distractors(args: &DistractorArgs) -> anyhow::Result<ExitCode> {
     // The store's radii checkpoint (of the shapes before) is dropped, so
     // that the next open computes every list as for a library of this size
     // built from scratch (which is what `eval` then measures).
-    store.put_radii(version, b"")?;
+    if !args.keep_radii {
+        store.put_radii(version, b"")?;
+    }
     store.flush()?;
     eprintln!(
         "added {made} distractors (ids {first}–{}) around {} shapes of vocabulary {version} in {:.1} s",
@@ -163,6 +174,14 @@ pub fn distractors(args: &DistractorArgs) -> anyhow::Result<ExitCode> {
         t0.elapsed().as_secs_f64()
     );
     Ok(ExitCode::SUCCESS)
+}
+
+fn parse_ids(s: &str) -> Result<(u64, u64), String> {
+    let (a, b) = s
+        .split_once("..=")
+        .ok_or_else(|| format!("{s:?}: give FIRST..=LAST"))?;
+    let p = |x: &str| x.trim().parse::<u64>().map_err(|e| format!("{x:?}: {e}"));
+    Ok((p(a)?, p(b)?))
 }
 
 fn tiny_summary(config: &Config) -> heatseek_descriptor::ShapeSummary {
@@ -204,11 +223,17 @@ pub fn radii(args: &RadiiArgs) -> anyhow::Result<ExitCode> {
     }
     // The exact lists of a sample, by exact searches (k + 1: the shape
     // itself is first).
-    let mut ids = index.ids().to_vec();
+    let mut ids: Vec<u64> = index
+        .ids()
+        .iter()
+        .copied()
+        .filter(|&id| args.ids.is_none_or(|(a, b)| (a..=b).contains(&id)))
+        .collect();
     ids.sort_unstable();
+    let n_sampled = ids.len();
     let sample: Vec<u64> = ids
         .iter()
-        .step_by(n.div_ceil(args.sample.max(1)).max(1))
+        .step_by(n_sampled.div_ceil(args.sample.max(1)).max(1))
         .copied()
         .collect();
     let t = Instant::now();

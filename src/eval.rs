@@ -54,6 +54,11 @@ pub struct Args {
     /// has never seen half 2.
     #[arg(long)]
     retrain: bool,
+    /// Keep the store's vocabulary as it is: no training after the ingest
+    /// even where the library has grown past twice the shapes it was
+    /// trained on (a benchmark embedded among `bench distractors`).
+    #[arg(long, conflicts_with = "retrain")]
+    no_train: bool,
     /// TrueType font for the plots (default: DejaVu Sans or Liberation Sans
     /// from the system).
     #[arg(long)]
@@ -153,7 +158,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         key: None,
         // A retrain on one half happens below, once the half's shapes are
         // known; the ingest's own training would only be replaced.
-        no_train: args.retrain && args.half.is_some(),
+        no_train: args.no_train || (args.retrain && args.half.is_some()),
         retrain: args.retrain && args.half.is_none(),
         json: false,
     };
