@@ -108,7 +108,7 @@ impl Index {
     /// distance terms (targets × rows × D; at least 16 lists or one
     /// cluster's rows, whichever the build needs): an exact step computes
     /// lists against every row; a partitioned one first trains the
-    /// centroids (on 16 sampled rows a centroid), then assigns rows to
+    /// centroids (on 32 sampled rows a centroid), then assigns rows to
     /// them, then computes the lists of one cluster's pending rows against
     /// the rows of the clusters they probe. Reads only, so that searches go
     /// on meanwhile.
