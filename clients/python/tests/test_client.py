@@ -39,7 +39,7 @@ def test_quick_start_ingest_a_folder_then_search_by_file_and_by_id(server, libra
     assert result.method == "ssbof" and result.vocabulary == trained.vocabulary
     # the switch computed the new vocabulary's radii before it answered
     assert result.scaled and result.ranking == {
-        "scaled": True, "k": 25, "vocabulary": trained.vocabulary
+        "scaled": True, "k": 25, "vocabulary": trained.vocabulary, "radii": "exact"
     }, result.ranking
     assert [m.rank for m in result.matches] == [1, 2, 3]
     assert all(isinstance(m.id, int) and m.distance >= 0 for m in result.matches)
